@@ -1,0 +1,1 @@
+"""zennet application layer: scenario files, the ``zennet`` command line, benchmarks."""

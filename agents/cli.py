@@ -1,0 +1,112 @@
+"""The ``zennet`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agents.progress import Progress
+from agents.scenario import ScenarioError, load
+from designer.delay_bounds import SoundnessError
+from designer.distributed_gain import DesignInfeasible
+from designer.lqr import ModelError
+
+EXIT_USAGE = 2
+
+
+def _fmt(x: object, digits: int = 4) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    return f"{x:.{digits}f}"
+
+
+def design_table(doc: dict) -> str:
+    """The short table printed by ``zennet design``."""
+    rows = [
+        ("node LQR cost Trace(P)", _fmt(doc["node_cost"], 2)),
+        ("Phi", ", ".join(f"{v:.4f}" for v in _diag(doc["Phi"]))),
+        ("cost bound (Thm 3.3.1)", _fmt(doc["cost_bound"], 2)),
+        ("Trace(Ps) closed loop", _fmt(doc["cost_closed_loop"], 2)),
+        ("Trace(P*) centralised", _fmt(doc["cost_centralized"], 2)),
+        ("Trace(Pk) Borrelli-Keviczky", _fmt(doc["cost_borrelli_keviczky"], 2)),
+    ]
+    for key, val in doc["delay_bounds"].items():
+        label = {"exact": "exact delay margin"}.get(key, f"delay bound {key}")
+        rows.append((label + " [s]", _fmt(val)))
+    width = max(len(r[0]) for r in rows)
+    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+def _diag(m: list[list[float]]) -> list[float]:
+    return [m[i][i] for i in range(min(len(m), len(m[0])))]
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from designer.design import design_chapter3
+
+    scenario = load(args.config)
+    progress = Progress(verbose=args.verbose, quiet=args.quiet)
+    spec = scenario.chapter3_spec()
+    result = design_chapter3(spec, progress)
+    doc = {"scenario": scenario.name, **result.to_json(spec)}
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    tmp.replace(out)  # atomic: a crash never leaves a half-written design.json
+    progress.clear()
+    if not args.quiet:
+        print(f"{scenario.name}: {spec.n_agents} agents, {scenario.graph.topology}, "
+              f"{result.certificate} certificate")
+        print(design_table(doc))
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from agents import bench
+
+    return bench.main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="zennet", description="Design and emulate delayed multi-agent control.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("design", help="compute gains, cost bounds, certified delay bounds and exact margins")
+    p.add_argument("config", help="scenario file (TOML)")
+    p.add_argument("-o", "--output", default="design.json", help="where to write design.json")
+    p.add_argument("-v", "--verbose", action="store_true", help="log every bisection step")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_design)
+    b = sub.add_parser("bench", help="benchmarks, printed as a table and written as JSON")
+    b.add_argument("suite", choices=["designer"], help="which benchmark")
+    b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
+    b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
+    b.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"zennet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ModelError, DesignInfeasible) as exc:
+        print(f"zennet: design failed: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SoundnessError as exc:
+        print(f"zennet: internal error (please report): {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("zennet: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,312 @@
+"""Scenario files (TOML): load, validate, and turn into designer inputs.
+
+Every rejection is a :class:`ScenarioError` whose message is one line: the field, what is wrong,
+and how to fix it. Unknown keys are errors (a typo must not silently fall back to a default).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from designer import graphs
+from designer.design import DELAY_METHODS, Chapter3Spec
+from designer.lqr import controllable
+
+MAX_FILE_BYTES = 1 << 20
+DESIGN_METHODS = ("lqr_two_step",)
+LATER_METHODS = ("delay_independent", "delay_dependent_fixed", "delay_dependent_varying",
+                 "delayed_output_feedback")
+CERTIFICATES = ("modal", "vertices", "network")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message names the field and the fix."""
+
+
+def _double_integrator_2d() -> tuple[np.ndarray, np.ndarray]:
+    """(3.120): state [x, y, vx, vy], input [ax, ay]."""
+    a = np.zeros((4, 4))
+    a[0, 2] = a[1, 3] = 1.0
+    b = np.zeros((4, 2))
+    b[2, 0] = b[3, 1] = 1.0
+    return a, b
+
+
+MODELS = {"double_integrator_2d": _double_integrator_2d}
+
+
+@dataclass(frozen=True)
+class Agent:
+    model: str | None
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+
+
+@dataclass(frozen=True)
+class Graph:
+    n: int
+    topology: str
+    laplacian: np.ndarray
+
+
+@dataclass(frozen=True)
+class DesignSection:
+    method: str
+    Q1: np.ndarray
+    Q2: np.ndarray
+    R: np.ndarray
+    vertices: bool
+
+
+@dataclass(frozen=True)
+class Analysis:
+    methods: tuple[str, ...]
+    n_parts: tuple[int, ...]
+    tol: float
+    certificate: str | None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    agent: Agent
+    graph: Graph
+    design: DesignSection
+    analysis: Analysis
+    source: str  # the file's text, kept for metadata
+
+    def chapter3_spec(self) -> Chapter3Spec:
+        return Chapter3Spec(
+            A=self.agent.A, B=self.agent.B, laplacian=self.graph.laplacian,
+            Q1=self.design.Q1, Q2=self.design.Q2, R=self.design.R, topology=self.graph.topology,
+            vertices=self.design.vertices, analysis_methods=self.analysis.methods,
+            n_parts=self.analysis.n_parts, tol=self.analysis.tol,
+            certificate=self.analysis.certificate)
+
+
+# --- generic field readers --------------------------------------------------------------------
+
+def _table(doc: dict, key: str, required: bool = True) -> dict:
+    val = doc.get(key)
+    if val is None:
+        if required:
+            raise ScenarioError(f"[{key}]: section missing; add a [{key}] table (see configs/ch3_ring5.toml)")
+        return {}
+    if not isinstance(val, dict):
+        raise ScenarioError(f"{key}: must be a table [{key}], not a {type(val).__name__}")
+    return val
+
+
+def _no_unknown(section: str, table: dict, allowed: tuple[str, ...]) -> None:
+    for k in table:
+        if k not in allowed:
+            where = f"{section}.{k}" if section else k
+            raise ScenarioError(f"{where}: unknown key; allowed here: {', '.join(allowed)}")
+
+
+def _number(field: str, val: Any) -> float:
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise ScenarioError(f"{field}: expected a number, got {val!r}")
+    if not math.isfinite(val):
+        raise ScenarioError(f"{field}: must be finite, got {val!r}")
+    return float(val)
+
+
+def _int(field: str, val: Any) -> int:
+    if isinstance(val, bool) or not isinstance(val, int):
+        raise ScenarioError(f"{field}: expected a whole number, got {val!r}")
+    return int(val)
+
+
+def _bool(field: str, val: Any) -> bool:
+    if not isinstance(val, bool):
+        raise ScenarioError(f"{field}: expected true or false, got {val!r}")
+    return val
+
+
+def _choice(field: str, val: Any, choices: tuple[str, ...]) -> str:
+    if not isinstance(val, str) or val not in choices:
+        raise ScenarioError(f"{field}: unknown value {val!r}; use one of {', '.join(choices)}")
+    return val
+
+
+def _matrix(field: str, val: Any, shape: tuple[int, int] | None = None,
+            square_size: int | None = None) -> np.ndarray:
+    """A nested list, or a scalar meaning scalar * I (square_size x square_size)."""
+    if isinstance(val, (int, float)) and not isinstance(val, bool):
+        if square_size is None:
+            raise ScenarioError(f"{field}: give a matrix as a nested list, e.g. [[0, 1], [0, 0]]")
+        return _number(field, val) * np.eye(square_size)
+    if not isinstance(val, list) or not val or not all(isinstance(r, list) for r in val):
+        raise ScenarioError(f"{field}: expected a nested list of rows, e.g. [[1, 0], [0, 1]]")
+    width = len(val[0])
+    if width == 0 or any(len(r) != width for r in val):
+        raise ScenarioError(f"{field}: rows have different lengths; every row needs {width} entries")
+    out = np.array([[_number(f"{field}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(val)])
+    want = shape or ((square_size, square_size) if square_size is not None else None)
+    if want is not None and out.shape != want:
+        raise ScenarioError(f"{field}: has shape {out.shape[0]}x{out.shape[1]}, needs {want[0]}x{want[1]}")
+    return out
+
+
+def _psd(field: str, m: np.ndarray, strict: bool) -> np.ndarray:
+    if not np.allclose(m, m.T, atol=1e-12 * max(1.0, np.abs(m).max())):
+        raise ScenarioError(f"{field}: must be symmetric; make entry [i][j] equal to [j][i]")
+    eig = np.linalg.eigvalsh(0.5 * (m + m.T))
+    scale = max(1.0, np.abs(eig).max())
+    if strict and eig[0] <= 1e-12 * scale:
+        raise ScenarioError(f"{field}: must be positive definite (smallest eigenvalue {eig[0]:.3g}); "
+                            "use a positive scalar or a positive definite matrix")
+    if not strict and eig[0] < -1e-10 * scale:
+        raise ScenarioError(f"{field}: must be positive semi-definite (smallest eigenvalue {eig[0]:.3g})")
+    return 0.5 * (m + m.T)
+
+
+# --- sections ---------------------------------------------------------------------------------
+
+def _agent(doc: dict) -> Agent:
+    t = _table(doc, "agent")
+    _no_unknown("agent", t, ("model", "A", "B", "C"))
+    model = t.get("model")
+    if model is not None:
+        if "A" in t or "B" in t:
+            raise ScenarioError("agent: give either model or A and B, not both")
+        a, b = MODELS[_choice("agent.model", model, tuple(MODELS))]()
+    else:
+        if "A" not in t or "B" not in t:
+            raise ScenarioError("agent: give model = \"double_integrator_2d\", or both A and B as nested lists")
+        a = _matrix("agent.A", t["A"])
+        if a.shape[0] != a.shape[1]:
+            raise ScenarioError(f"agent.A: must be square, got {a.shape[0]}x{a.shape[1]}")
+        b = _matrix("agent.B", t["B"])
+        if b.shape[0] != a.shape[0]:
+            raise ScenarioError(f"agent.B: has {b.shape[0]} rows, needs {a.shape[0]} (the size of A)")
+        if b.shape[1] > a.shape[0]:
+            raise ScenarioError(f"agent.B: has more inputs ({b.shape[1]}) than states ({a.shape[0]})")
+        if np.linalg.matrix_rank(b) < b.shape[1]:
+            raise ScenarioError("agent.B: columns are linearly dependent; remove redundant inputs")
+    n = a.shape[0]
+    c = _matrix("agent.C", t["C"]) if "C" in t else np.eye(n)
+    if c.shape[1] != n:
+        raise ScenarioError(f"agent.C: has {c.shape[1]} columns, needs {n} (the size of A)")
+    if not controllable(a, b):
+        raise ScenarioError("agent: (A, B) is not controllable; every state must be reachable from the inputs")
+    return Agent(model, a, b, c)
+
+
+def _graph(doc: dict) -> Graph:
+    t = _table(doc, "graph")
+    _no_unknown("graph", t, ("n", "topology", "edges", "laplacian"))
+    if "n" not in t:
+        raise ScenarioError("graph.n: missing; give the number of agents, e.g. n = 5")
+    n = _int("graph.n", t["n"])
+    if n < 2:
+        raise ScenarioError(f"graph.n: a network needs at least 2 agents, got {n}")
+    topo = _choice("graph.topology", t.get("topology", "ring"), graphs.TOPOLOGIES + ("laplacian",))
+    if "edges" in t and topo != "edges":
+        raise ScenarioError("graph.edges: only used with topology = \"edges\"; remove it or change topology")
+    if "laplacian" in t and topo != "laplacian":
+        raise ScenarioError("graph.laplacian: only used with topology = \"laplacian\"")
+    try:
+        if topo == "laplacian":
+            if "laplacian" not in t:
+                raise ScenarioError("graph.laplacian: missing; give the N x N Laplacian as a nested list")
+            lap = _matrix("graph.laplacian", t["laplacian"], square_size=n)
+            graphs.validate_laplacian(lap)
+        elif topo == "edges":
+            edges = t.get("edges")
+            if not isinstance(edges, list) or not edges:
+                raise ScenarioError("graph.edges: give a list of undirected edges, e.g. edges = [[0, 1], [1, 2]]")
+            for e in edges:
+                if not isinstance(e, list) or len(e) != 2 or not all(
+                        isinstance(x, int) and not isinstance(x, bool) for x in e):
+                    raise ScenarioError(f"graph.edges: entry {e!r} must be a pair of node indices [i, j]")
+            lap = graphs.laplacian("edges", n, edges)
+        else:
+            lap = graphs.laplacian(topo, n)
+    except graphs.GraphError as exc:
+        raise ScenarioError(f"graph: {exc}") from exc
+    return Graph(n, topo, lap)
+
+
+def _design(doc: dict, n: int, m: int) -> DesignSection:
+    t = _table(doc, "design")
+    _no_unknown("design", t, ("method", "Q1", "Q2", "R", "vertices"))
+    method = t.get("method")
+    if method in LATER_METHODS:
+        raise ScenarioError(f"design.method: {method!r} is not available in this version; "
+                            "use \"lqr_two_step\"")
+    method = _choice("design.method", method, DESIGN_METHODS)
+    for key in ("Q1", "Q2", "R"):
+        if key not in t:
+            raise ScenarioError(f"design.{key}: missing; give a scalar (times identity) or a matrix")
+    q1 = _psd("design.Q1", _matrix("design.Q1", t["Q1"], square_size=n), strict=False)
+    q2 = _psd("design.Q2", _matrix("design.Q2", t["Q2"], square_size=n), strict=False)
+    r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
+    vertices = _bool("design.vertices", t.get("vertices", False))
+    return DesignSection(method, q1, q2, r, vertices)
+
+
+def _analysis(doc: dict) -> Analysis:
+    t = _table(doc, "analysis", required=False)
+    _no_unknown("analysis", t, ("methods", "n_parts", "tol", "certificate"))
+    methods = t.get("methods", list(DELAY_METHODS))
+    if not isinstance(methods, list):
+        raise ScenarioError(f"analysis.methods: expected a list, e.g. {list(DELAY_METHODS)}")
+    methods = tuple(_choice("analysis.methods", x, DELAY_METHODS) for x in methods)
+    if len(set(methods)) != len(methods):
+        raise ScenarioError("analysis.methods: lists a method twice; keep one of each")
+    parts = t.get("n_parts", [1, 2])
+    if not isinstance(parts, list) or not parts:
+        raise ScenarioError("analysis.n_parts: expected a non-empty list of partitions, e.g. [1, 2]")
+    parts_t = tuple(_int("analysis.n_parts", x) for x in parts)
+    if any(p < 1 or p > 8 for p in parts_t):
+        raise ScenarioError("analysis.n_parts: each partition count must be between 1 and 8")
+    tol = _number("analysis.tol", t.get("tol", 1e-4))
+    if not 0 < tol < 1:
+        raise ScenarioError(f"analysis.tol: bisection tolerance must be in (0, 1) s, got {tol}")
+    cert = t.get("certificate")
+    if cert is not None:
+        cert = _choice("analysis.certificate", cert, CERTIFICATES)
+    return Analysis(methods, tuple(dict.fromkeys(parts_t)), tol, cert)
+
+
+def parse(text: str, origin: str = "<scenario>") -> Scenario:
+    """Validate a scenario document given as TOML text."""
+    if len(text.encode()) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{origin}: larger than {MAX_FILE_BYTES} bytes; scenario files are small data")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{origin}: not valid TOML ({exc})") from exc
+    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis"))
+    name = doc.get("name", Path(origin).stem)
+    if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in "-_." for ch in name):
+        raise ScenarioError("name: use letters, digits, '-', '_' or '.', e.g. name = \"ch3_ring5\"")
+    agent = _agent(doc)
+    graph = _graph(doc)
+    design = _design(doc, agent.A.shape[0], agent.B.shape[1])
+    return Scenario(name, agent, graph, design, _analysis(doc), text)
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from exc
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES} bytes; scenario files are small data")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc})") from exc
+    return parse(text, str(path))

@@ -1,0 +1,38 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from agents.cli import design_table, main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_design_writes_the_documented_keys(tmp_path, capsys):
+    cfg = tmp_path / "ring.toml"
+    cfg.write_text((ROOT / "configs" / "ch3_ring5.toml").read_text().replace(
+        'methods = ["implicit", "discretized", "descriptor", "exact"]', 'methods = ["implicit", "exact"]'))
+    out = tmp_path / "out" / "design.json"
+    assert main(["design", str(cfg), "-o", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    for key in ("method", "K", "Phi", "laplacian_eigenvalues", "cost_bound", "cost_closed_loop",
+                "cost_centralized", "cost_borrelli_keviczky", "delay_bounds", "timings", "solver"):
+        assert key in doc, key
+    assert set(doc["delay_bounds"]) == {"implicit", "discretized_np1", "discretized_np2", "descriptor", "exact"}
+    assert doc["delay_bounds"]["discretized_np1"] is None  # not asked for
+    assert 0 < doc["delay_bounds"]["implicit"] < doc["delay_bounds"]["exact"]
+    assert len(doc["laplacian_eigenvalues"]) == 5
+    printed = capsys.readouterr().out
+    assert "exact delay margin" in printed and str(out) in printed
+    assert "delay bound implicit" in design_table(doc)
+
+
+def test_bad_config_is_one_line_exit_2(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text((ROOT / "configs" / "ch3_ring5.toml").read_text().replace("n = 5", "n = 1"))
+    proc = subprocess.run([sys.executable, "-m", "agents.cli", "design", str(cfg), "-o", str(tmp_path / "d.json")],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "graph.n" in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "d.json").exists()

@@ -1,0 +1,69 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.scenario import ScenarioError, load, parse
+
+ROOT = Path(__file__).resolve().parents[2]
+GOOD = (ROOT / "configs" / "ch3_ring5.toml").read_text()
+
+
+def with_(old: str, new: str) -> str:
+    assert old in GOOD, old
+    return GOOD.replace(old, new)
+
+
+def test_every_config_loads():
+    for path in sorted((ROOT / "configs").glob("*.toml")):
+        sc = load(path)
+        assert sc.name == path.stem
+
+
+def test_thesis_scenario():
+    sc = parse(GOOD)
+    assert sc.graph.n == 5 and sc.graph.topology == "ring"
+    np.testing.assert_array_equal(sc.design.Q1, 10 * np.eye(4))
+    assert sc.analysis.methods == ("implicit", "discretized", "descriptor", "exact")
+    assert sc.analysis.n_parts == (1, 2)
+
+
+@pytest.mark.parametrize("text,field", [
+    (with_('topology = "ring"', 'topology = "edges"\nedges = [[0, 1], [2, 3], [3, 4]]'), "graph"),  # disconnected
+    (with_('topology = "ring"', 'topology = "laplacian"\nlaplacian = [[1,-1,0,0,0],[0,1,-1,0,0],'
+                                '[0,0,1,-1,0],[0,0,0,1,-1],[-1,0,0,0,1]]'), "graph"),  # directed
+    (with_('model = "double_integrator_2d"', 'A = [[0, 1], [0, 0], [1, 1]]\nB = [[0], [1], [0]]'), "agent.A"),
+    (with_('model = "double_integrator_2d"', 'A = [[0, 1], [0, 0]]\nB = [[0], [1], [1]]'), "agent.B"),
+    (with_('model = "double_integrator_2d"', 'A = [[0, 1], [0, 0]]\nB = [[1], [0]]'), "agent"),  # uncontrollable
+    (with_("Q1 = 10.0", "Q1 = -1.0"), "design.Q1"),
+    (with_("Q2 = 25.0", "Q2 = [[1, 2, 0, 0], [2, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]"), "design.Q2"),
+    (with_("R = 1.0", "R = 0.0"), "design.R"),
+    (with_("R = 1.0", "R = [[1, 0], [0, 1], [0, 0]]"), "design.R"),
+    (with_("R = 1.0", "R = 1.0\nRR = 2.0"), "design.RR"),  # unknown key
+    (with_("n = 5", "n = 1"), "graph.n"),
+    (with_("n = 5", 'n = "five"'), "graph.n"),
+    (with_('topology = "ring"', 'topology = "rnig"'), "graph.topology"),
+    (with_('method = "lqr_two_step"', 'method = "delay_independent"'), "design.method"),
+    (with_('n_parts = [1, 2]', 'n_parts = [0]'), "analysis.n_parts"),
+    (with_('"exact"]', '"exakt"]'), "analysis.methods"),
+    ("name = 'x'\n[agent\n", "not valid TOML"),
+    (GOOD + "\n[extra]\nx = 1\n", "extra"),
+])
+def test_rejections_are_one_line_and_name_the_field(text, field):
+    with pytest.raises(ScenarioError) as err:
+        parse(text)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert field in msg
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load(tmp_path / "nope.toml")
+
+
+def test_oversized_file(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text(GOOD + "#" * (1 << 20))
+    with pytest.raises(ScenarioError, match="larger than"):
+        load(big)
