@@ -12,6 +12,7 @@ from agents.scenario import ScenarioError, load
 from designer.delay_bounds import SoundnessError
 from designer.distributed_gain import DesignInfeasible
 from designer.lqr import ModelError
+from designer.simulate import SimulationError
 
 EXIT_USAGE = 2
 
@@ -67,6 +68,35 @@ def cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import time
+
+    from agents import simulate
+
+    scenario = load(args.config)
+    outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
+    progress = Progress(quiet=args.quiet)
+    if args.tau is not None and args.tau < 0:
+        raise ScenarioError("--tau: must be >= 0 s")
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError("--duration: must be > 0 s")
+    result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
+                           args.duration, args.sweep_delay, not args.no_figures, progress)
+    progress.clear()
+    if not args.quiet and args.sweep_delay is None:
+        rows = [("converged", result["converged"]), ("settling time [s]", _fmt(result["settling_time"], 3)),
+                ("cost J", _fmt(result["cost"], 2)), ("max |u|", _fmt(result["max_abs_u"], 3)),
+                ("decay rate [1/s]", _fmt(result["decay_rate"], 4)),
+                ("exact delay margin [s]", _fmt(result["exact_margin"])),
+                ("baseline (no relative info) J", _fmt(result["baseline_without_relative"]["cost"], 2)),
+                ("simulation wall time [s]", _fmt(result["simulation_seconds"], 3))]
+        width = max(len(k) for k, _ in rows)
+        print("\n".join(f"  {k:<{width}}  {v}" for k, v in rows))
+    if not args.quiet:
+        print(f"wrote {outdir}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from agents import bench
 
@@ -82,6 +112,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log every bisection step")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_design)
+    s = sub.add_parser("simulate", help="offline reference simulation: MCAP, summary.json and figures")
+    s.add_argument("config", help="scenario file (TOML)")
+    s.add_argument("-o", "--output", default=None, help="output directory (default runs/<name>-sim-<time>)")
+    s.add_argument("--design", default=None, help="use this design.json instead of designing on the fly")
+    s.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
+    s.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
+    s.add_argument("--sweep-delay", default=None, metavar="START:STOP:STEP",
+                   help="cost J against fixed delays (Fig. 3.22) instead of one run")
+    s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument("-q", "--quiet", action="store_true")
+    s.set_defaults(func=cmd_simulate)
     b = sub.add_parser("bench", help="benchmarks, printed as a table and written as JSON")
     b.add_argument("suite", choices=["designer"], help="which benchmark")
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
@@ -99,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except (ModelError, DesignInfeasible) as exc:
         print(f"zennet: design failed: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SimulationError as exc:
+        print(f"zennet: simulation failed: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except SoundnessError as exc:
         print(f"zennet: internal error (please report): {exc}", file=sys.stderr)

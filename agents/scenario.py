@@ -47,6 +47,7 @@ class Agent:
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
+    positions: tuple[int, ...]  # state indices of the planar position (plots, rendezvous)
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,56 @@ class Analysis:
     certificate: str | None
 
 
+DELAY_KINDS = ("fixed", "sinusoid", "uniform", "trace")
+DELAY_KEYS = {"fixed": ("tau",), "sinusoid": ("mean", "amplitude", "omega"),
+              "uniform": ("low", "high", "seed", "hold", "max_rate"), "trace": ("file",)}
+
+
+@dataclass(frozen=True)
+class DelaySection:
+    kind: str
+    params: dict  # the kind's keys (validated), e.g. {"tau": 0.14}
+    per_link: bool
+    trace: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # (t, tau) for kind = "trace"
+
+    def model(self, horizon: float):
+        """The zennet delay schedule this section describes."""
+        from zennet import delay_models as dm
+
+        try:
+            if self.kind == "fixed":
+                return dm.FixedDelay(self.params["tau"])
+            if self.kind == "sinusoid":
+                return dm.SinusoidDelay(self.params["mean"], self.params["amplitude"], self.params["omega"])
+            if self.kind == "uniform":
+                p = self.params
+                return dm.UniformDelay(p["low"], p["high"], p["hold"], seed=p.get("seed", 1),
+                                       max_rate=p.get("max_rate", 0.5), horizon=horizon + 1.0)
+            return dm.TraceDelay(*self.trace)
+        except dm.DelayModelError as exc:
+            raise ScenarioError(f"delay: {exc}") from exc
+
+
+@dataclass(frozen=True)
+class RunSection:
+    duration: float
+    dt: float
+    initial: str | np.ndarray  # "random" or an N x n array
+    seed: int
+    initial_spread: float
+    rate_hz: float
+
+    def initial_states(self, n_agents: int, n: int, positions: tuple[int, ...]) -> np.ndarray:
+        """x_i(0): explicit, or random positions uniform in [-spread/2, spread/2], zero velocity."""
+        if isinstance(self.initial, np.ndarray):
+            return self.initial.copy()
+        rng = np.random.default_rng(self.seed)
+        x0 = np.zeros((n_agents, n))
+        x0[:, list(positions)] = rng.uniform(-self.initial_spread / 2, self.initial_spread / 2,
+                                             (n_agents, len(positions)))
+        return x0
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -80,7 +131,10 @@ class Scenario:
     graph: Graph
     design: DesignSection
     analysis: Analysis
+    delay: DelaySection
+    run: RunSection
     source: str  # the file's text, kept for metadata
+    base_dir: Path = Path(".")
 
     def chapter3_spec(self) -> Chapter3Spec:
         return Chapter3Spec(
@@ -173,7 +227,7 @@ def _psd(field: str, m: np.ndarray, strict: bool) -> np.ndarray:
 
 def _agent(doc: dict) -> Agent:
     t = _table(doc, "agent")
-    _no_unknown("agent", t, ("model", "A", "B", "C"))
+    _no_unknown("agent", t, ("model", "A", "B", "C", "positions"))
     model = t.get("model")
     if model is not None:
         if "A" in t or "B" in t:
@@ -198,7 +252,12 @@ def _agent(doc: dict) -> Agent:
         raise ScenarioError(f"agent.C: has {c.shape[1]} columns, needs {n} (the size of A)")
     if not controllable(a, b):
         raise ScenarioError("agent: (A, B) is not controllable; every state must be reachable from the inputs")
-    return Agent(model, a, b, c)
+    default = (0, 1) if n >= 2 else (0,)
+    pos = t.get("positions", list(default))
+    if not isinstance(pos, list) or not pos or not all(
+            isinstance(p, int) and not isinstance(p, bool) and 0 <= p < n for p in pos) or len(set(pos)) != len(pos):
+        raise ScenarioError(f"agent.positions: give distinct state indices in 0..{n - 1}, e.g. [0, 1]")
+    return Agent(model, a, b, c, tuple(pos))
 
 
 def _graph(doc: dict) -> Graph:
@@ -278,7 +337,96 @@ def _analysis(doc: dict) -> Analysis:
     return Analysis(methods, tuple(dict.fromkeys(parts_t)), tol, cert)
 
 
-def parse(text: str, origin: str = "<scenario>") -> Scenario:
+def _delay(doc: dict, base_dir: Path) -> DelaySection:
+    t = _table(doc, "delay", required=False)
+    kind = _choice("delay.kind", t.get("kind", "fixed"), DELAY_KINDS)
+    allowed = DELAY_KEYS[kind]
+    _no_unknown("delay", t, ("kind", "per_link") + allowed)
+    per_link = _bool("delay.per_link", t.get("per_link", False))
+    params: dict = {}
+    for key in allowed:
+        if key not in t:
+            if kind == "uniform" and key in ("seed", "max_rate"):
+                continue
+            if kind == "fixed" and key == "tau":
+                params["tau"] = 0.0
+                continue
+            raise ScenarioError(f"delay.{key}: missing; kind = \"{kind}\" needs {', '.join(allowed)}")
+        if key == "seed":
+            params[key] = _int("delay.seed", t[key])
+        elif key == "file":
+            params[key] = t[key]
+        else:
+            params[key] = _number(f"delay.{key}", t[key])
+            if params[key] < 0:
+                raise ScenarioError(f"delay.{key}: must be >= 0, got {params[key]}")
+    trace = None
+    if kind == "trace":
+        trace = _read_trace(params["file"], base_dir)
+    section = DelaySection(kind, params, per_link, trace)
+    section.model(horizon=1.0)  # validates the parameters now, with the field's name
+    return section
+
+
+def _read_trace(name: object, base_dir: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """t, tau columns from a CSV next to the scenario (paths stay inside its directory)."""
+    if not isinstance(name, str) or not name:
+        raise ScenarioError("delay.file: give the CSV file name, e.g. file = \"delays.csv\"")
+    path = (base_dir / name).resolve()
+    if Path(name).is_absolute() or base_dir.resolve() not in path.parents:
+        raise ScenarioError("delay.file: must be a relative path inside the scenario's directory")
+    try:
+        rows = [ln.split(",") for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    except OSError as exc:
+        raise ScenarioError(f"delay.file: cannot read {name} ({exc.strerror})") from exc
+    if rows and not _is_float(rows[0][0]):
+        rows = rows[1:]  # header line
+    try:
+        ts = tuple(float(r[0]) for r in rows)
+        taus = tuple(float(r[1]) for r in rows)
+    except (ValueError, IndexError) as exc:
+        raise ScenarioError(f"delay.file: {name} needs two numeric columns t, tau") from exc
+    if not ts:
+        raise ScenarioError(f"delay.file: {name} has no rows")
+    return ts, taus
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _run(doc: dict, n_agents: int, n: int) -> RunSection:
+    t = _table(doc, "run", required=False)
+    _no_unknown("run", t, ("duration", "dt", "initial", "seed", "initial_spread", "rate_hz"))
+    duration = _number("run.duration", t.get("duration", 10.0))
+    dt = _number("run.dt", t.get("dt", 1e-3))
+    if not duration > 0:
+        raise ScenarioError(f"run.duration: must be > 0 s, got {duration}")
+    if not 0 < dt <= duration:
+        raise ScenarioError(f"run.dt: must be in (0, duration], got {dt}")
+    if duration / dt > 5e7:
+        raise ScenarioError("run.dt: more than 5e7 steps; raise dt or shorten duration")
+    seed = _int("run.seed", t.get("seed", 1))
+    spread = _number("run.initial_spread", t.get("initial_spread", 10.0))
+    if not spread > 0:
+        raise ScenarioError(f"run.initial_spread: must be > 0, got {spread}")
+    rate = _number("run.rate_hz", t.get("rate_hz", 200.0))
+    if not 0 < rate <= 10000:
+        raise ScenarioError(f"run.rate_hz: must be in (0, 10000], got {rate}")
+    initial = t.get("initial", "random")
+    if isinstance(initial, str):
+        if initial != "random":
+            raise ScenarioError("run.initial: use \"random\" or one [x, y, vx, vy]-style row per agent")
+    else:
+        initial = _matrix("run.initial", initial, shape=(n_agents, n))
+    return RunSection(duration, dt, initial, seed, spread, rate)
+
+
+def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -> Scenario:
     """Validate a scenario document given as TOML text."""
     if len(text.encode()) > MAX_FILE_BYTES:
         raise ScenarioError(f"{origin}: larger than {MAX_FILE_BYTES} bytes; scenario files are small data")
@@ -286,14 +434,16 @@ def parse(text: str, origin: str = "<scenario>") -> Scenario:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{origin}: not valid TOML ({exc})") from exc
-    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis"))
+    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis", "delay", "run"))
     name = doc.get("name", Path(origin).stem)
     if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in "-_." for ch in name):
         raise ScenarioError("name: use letters, digits, '-', '_' or '.', e.g. name = \"ch3_ring5\"")
     agent = _agent(doc)
     graph = _graph(doc)
     design = _design(doc, agent.A.shape[0], agent.B.shape[1])
-    return Scenario(name, agent, graph, design, _analysis(doc), text)
+    base = base_dir if base_dir is not None else Path(".")
+    return Scenario(name, agent, graph, design, _analysis(doc), _delay(doc, base),
+                    _run(doc, graph.n, agent.A.shape[0]), text, base)
 
 
 def load(path: str | Path) -> Scenario:
@@ -309,4 +459,4 @@ def load(path: str | Path) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read the scenario file ({exc})") from exc
-    return parse(text, str(path))
+    return parse(text, str(path), p.parent)

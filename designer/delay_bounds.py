@@ -25,7 +25,7 @@ import numpy as np
 
 from designer import delay_lmis
 from designer.bisection import DelayBound, HiEndFeasible, Step, bisect
-from designer.delay_margin import delay_margin, is_hurwitz
+from designer.delay_margin import delay_margin, is_hurwitz, spectral_abscissa
 from designer.lmi import LmiCheck, Verdict
 from designer.modal import ModalSystem
 
@@ -59,6 +59,17 @@ def exact_margin(system: ModalSystem) -> ExactMargin:
         a0, a1 = system.mode(lam)
         per_mode.append((lam, min(delay_margin(a0[np.ix_(b, b)], a1[np.ix_(b, b)]) for b in blocks)))
     return ExactMargin(min(m for _, m in per_mode), tuple(per_mode), time.perf_counter() - start)
+
+
+def network_spectral_abscissa(system: ModalSystem, tau: float) -> float:
+    """max Re s over every mode of the network at the fixed delay tau (minus the decay rate)."""
+    blocks = system.blocks()
+    out = -math.inf
+    for lam in system.spectrum.values:
+        a0, a1 = system.mode(lam)
+        for b in blocks:
+            out = max(out, spectral_abscissa(a0[np.ix_(b, b)], a1[np.ix_(b, b)], tau))
+    return out
 
 
 class NetworkDelayTest:

@@ -1,0 +1,72 @@
+"""PNG figures of a run (matplotlib, headless): Figs 3.2-3.5 and 3.22 of the thesis."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from designer.simulate import Trajectory  # noqa: E402
+
+
+def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, title: str) -> list[Path]:
+    """x-y paths (Fig. 3.2), positions against time (Fig. 3.3), control effort per axis (Figs 3.4-3.5)."""
+    out = []
+    n_agents = traj.x.shape[1]
+    if len(positions) >= 2:
+        fig, ax = plt.subplots(figsize=(6, 6))
+        for i in range(n_agents):
+            p = traj.x[:, i, positions[:2]]
+            ax.plot(p[:, 0], p[:, 1], label=f"agent {i}")
+            ax.plot(p[0, 0], p[0, 1], "o", color=ax.lines[-1].get_color())
+        ax.set(xlabel="x", ylabel="y", title=f"{title}: paths")
+        ax.axis("equal")
+        ax.legend(fontsize="small")
+        out.append(_save(fig, outdir / "paths.png"))
+    fig, axes = plt.subplots(len(positions), 1, figsize=(8, 2.5 * len(positions)), sharex=True, squeeze=False)
+    for row, idx in enumerate(positions):
+        for i in range(n_agents):
+            axes[row, 0].plot(traj.t, traj.x[:, i, idx], label=f"agent {i}")
+        axes[row, 0].set(ylabel=f"state {idx}")
+    axes[0, 0].set_title(f"{title}: positions")
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize="small", ncol=2)
+    out.append(_save(fig, outdir / "positions.png"))
+    m = traj.u.shape[2]
+    for j in range(m):
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for i in range(n_agents):
+            ax.plot(traj.t, traj.u[:, i, j], label=f"agent {i}")
+        ax.set(xlabel="t [s]", ylabel=f"u[{j}]", title=f"{title}: control effort, input {j}")
+        ax.legend(fontsize="small", ncol=2)
+        out.append(_save(fig, outdir / f"control_{j}.png"))
+    return out
+
+
+def sweep_plot(curve: dict, path: Path) -> Path:
+    """Fig. 3.22: J against tau, with and without relative information, and the exact margin."""
+    taus = np.array([r["tau"] for r in curve["rows"]])
+    costs = np.array([np.nan if r["cost"] is None else r["cost"] for r in curve["rows"]])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(taus, costs, "o-", label="with relative information")
+    ax.axhline(curve["cost_without_relative"], linestyle=":", color="k", label="without relative information")
+    margin = curve["exact_margin"]
+    if np.isfinite(margin):
+        ax.axvline(margin, color="r", linestyle="--", label=f"exact delay margin {margin:.4f} s")
+    if curve["crossover_tau"] is not None:
+        ax.axvline(curve["crossover_tau"], color="g", linestyle="-.", label=f"crossover {curve['crossover_tau']:.3f} s")
+    ax.set_yscale("log")
+    ax.set(xlabel="tau [s]", ylabel=f"J over {curve['duration']:g} s", title=f"{curve['scenario']}: cost against delay")
+    ax.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

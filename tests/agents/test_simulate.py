@@ -1,0 +1,91 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents import simulate as sim
+from agents.cli import main
+from agents.recording import read_run
+from agents.scenario import ScenarioError, load, parse
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "ch3_ring5.toml"
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    assert main(["simulate", str(CONFIG), "-o", str(out), "--duration", "2", "-q"]) == 0
+    return out
+
+
+def test_outputs_and_summary_keys(short_run):
+    for name in ("trajectory.mcap", "summary.json", "design.json", "paths.png", "positions.png",
+                 "control_0.png", "control_1.png"):
+        assert (short_run / name).stat().st_size > 0, name
+    summary = json.loads((short_run / "summary.json").read_text())
+    for key in ("converged", "settling_time", "cost", "max_abs_u", "decay_rate"):
+        assert key in summary
+    assert summary["tau"] == 0.14 and summary["duration"] == 2.0
+
+
+def test_mcap_holds_the_reference_trajectory(short_run):
+    scenario = load(CONFIG)
+    gains = sim.gains_from_design_file(short_run / "design.json", scenario)
+    traj = sim.run(scenario, gains, duration=2.0)
+    rec = read_run(short_run / "trajectory.mcap")
+    assert rec.metadata["kind"] == "simulated" and rec.metadata["layout_version"] == "1"
+    assert json.loads(rec.metadata["agents"]) == [0, 1, 2, 3, 4]
+    assert "ch3_ring5" in rec.metadata["scenario"]
+    for i in range(5):
+        np.testing.assert_array_equal(rec.t[i], traj.t)
+        np.testing.assert_array_equal(rec.x[i], traj.x[:, i])  # JSON keeps float64 exactly
+        np.testing.assert_array_equal(rec.u[i], traj.u[:, i])
+        np.testing.assert_array_equal(rec.z[i], traj.z[:, i])
+        first = rec.used[i][500]
+        assert sorted(s["sender"] for s in first) == sorted({(i + 1) % 5, (i - 1) % 5})
+        assert all(s["age"] == s["target"] == pytest.approx(0.14) for s in first)
+
+
+def test_design_file_and_on_the_fly_design_agree(short_run):
+    scenario = load(CONFIG)
+    from_file = sim.gains_from_design_file(short_run / "design.json", scenario)
+    fresh = sim.design_gains(scenario)
+    np.testing.assert_allclose(from_file.K, fresh.K)
+    np.testing.assert_allclose(from_file.Phi, fresh.Phi)
+
+
+def test_sweep_reproduces_the_shape_of_fig_3_22(tmp_path):
+    scenario = load(CONFIG)
+    gains = sim.design_gains(scenario)
+    curve = sim.sweep(scenario, gains, sim.parse_sweep("0:0.2:0.02"), lambda _m: None)
+    # relative information pays off at small delays and stops paying off below the exact margin
+    assert curve["rows"][0]["cost"] < curve["cost_without_relative"]
+    assert curve["crossover_tau"] is not None
+    assert 0 < curve["crossover_tau"] < gains.exact_margin
+    assert 0.08 < curve["crossover_tau"] < 0.14  # the thesis reads "about 0.11 s"
+
+
+def test_per_link_uniform_delay_scenario(tmp_path):
+    text = CONFIG.read_text().replace('kind = "fixed"', 'kind = "uniform"').replace(
+        "tau = 0.14", "low = 0.05\nhigh = 0.15\nhold = 0.05\nseed = 4").replace("per_link = false", "per_link = true")
+    scenario = parse(text)
+    gains = sim.design_gains(scenario)
+    traj = sim.run(scenario, gains, duration=1.0)
+    assert traj.tau.shape == (1001, 10)  # one column per directed link of the ring
+    assert traj.tau.min() >= 0.05 and traj.tau.max() <= 0.15
+    assert not np.allclose(traj.tau[:, 0], traj.tau[:, 1])
+
+
+def test_delay_section_rejections():
+    with pytest.raises(ScenarioError, match="delay"):
+        parse(CONFIG.read_text().replace('kind = "fixed"', 'kind = "sinusoid"').replace(
+            "tau = 0.14", "mean = 0.1\namplitude = 0.05\nomega = 30.0"))
+    with pytest.raises(ScenarioError, match="delay.tau"):
+        parse(CONFIG.read_text().replace("tau = 0.14", "tau = -1.0"))
+    with pytest.raises(ScenarioError, match="delay.file"):
+        parse(CONFIG.read_text().replace('kind = "fixed"', 'kind = "trace"').replace(
+            "tau = 0.14", 'file = "../../etc/passwd"'))
+    with pytest.raises(ScenarioError, match="sweep"):
+        sim.parse_sweep("0:0.3")

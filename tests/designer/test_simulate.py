@@ -1,0 +1,110 @@
+import numpy as np
+import pytest
+
+from designer.delay_bounds import network_spectral_abscissa
+from designer.metrics import decay_rate
+from designer.modal import ModalSystem
+from designer.simulate import DelayInput, LinearDelayLaw, SimulationError, simulate
+from tests.thesis import thesis_spec
+
+
+def scalar_law(gain: float) -> LinearDelayLaw:
+    return LinearDelayLaw(F0=np.zeros((1, 1)), F1=gain * np.ones((1, 1)), G=np.zeros((1, 1)))
+
+
+def method_of_steps(t: float) -> float:
+    """x' = -x(t - 1), x = 1 on [-1, 0], solved by the method of steps on [0, 3]."""
+    if t <= 1:
+        return 1 - t
+    if t <= 2:
+        return 1 - t + (t - 1) ** 2 / 2
+    return 1 - t + (t - 1) ** 2 / 2 - (t - 2) ** 3 / 6
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2, 0.04])
+def test_scalar_dde_matches_the_method_of_steps(dt):
+    traj = simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)),
+                    np.ones((1, 1)), 3.0, dt, DelayInput.fixed(1.0))
+    exact = np.array([method_of_steps(t) for t in traj.t])
+    assert np.max(np.abs(traj.x[:, 0, 0] - exact)) < 1e-8
+
+
+def thesis_loop(tau, duration, dt=1e-3, relative=True, seed=1):
+    from designer.design import design_chapter3
+
+    spec = thesis_spec(analysis_methods=())
+    d = _design(spec, design_chapter3)
+    law = LinearDelayLaw(F0=d.K, F1=np.zeros_like(d.K), G=(d.Phi @ d.K) if relative else np.zeros_like(d.K))
+    rng = np.random.default_rng(seed)
+    x0 = np.zeros((5, 4))
+    x0[:, :2] = rng.uniform(-5, 5, (5, 2))
+    traj = simulate(spec.A, spec.B, law, spec.laplacian, x0, duration, dt, DelayInput.fixed(tau))
+    return spec, d, traj
+
+
+_CACHE = {}
+
+
+def _design(spec, fn):
+    if "d" not in _CACHE:
+        _CACHE["d"] = fn(spec)
+    return _CACHE["d"]
+
+
+def test_halving_dt_changes_the_trajectory_below_1e_6():
+    _, _, coarse = thesis_loop(0.14, 3.0, dt=2e-3)
+    _, _, fine = thesis_loop(0.14, 3.0, dt=1e-3)
+    diff = np.max(np.abs(fine.x[::2] - coarse.x))
+    assert diff / np.max(np.abs(coarse.x)) < 1e-6
+
+
+def test_fitted_decay_rate_matches_the_spectral_abscissa():
+    # At tau = 0.19 s the dominant root (-0.214 +- 9.85j, mode lambda = 3.618) is well apart from
+    # the next (-0.83); at 0.14 s two real roots -0.828 and -0.875 would need minutes to separate.
+    spec, d, traj = thesis_loop(0.19, 30.0)
+    system = ModalSystem(F=spec.A - spec.B @ d.K, G=spec.B @ d.Phi @ d.K, spectrum=d.spectrum)
+    sigma = network_spectral_abscissa(system, 0.19)
+    assert decay_rate(traj.t, traj.x) == pytest.approx(-sigma, rel=0.02)
+
+
+def test_stable_below_and_unstable_above_the_exact_margin(thesis_design):
+    spec, full = thesis_design
+    margin = full.exact.tau
+    _, _, below = thesis_loop(0.95 * margin, 30.0)
+    _, _, above = thesis_loop(1.05 * margin, 30.0)
+    assert decay_rate(below.t, below.x) > 0
+    assert decay_rate(above.t, above.x) < 0
+    # the thesis's excess delay (Fig. 3.18): no rendezvous at 0.22 s
+    _, _, excess = thesis_loop(0.22, 15.0)
+    assert np.max(np.abs(excess.x[-1, :, :2])) > np.max(np.abs(excess.x[0, :, :2]))
+
+
+def test_per_link_path_equals_shared_path_for_equal_delays():
+    spec, d, shared = thesis_loop(0.14, 1.0)
+    lap = spec.laplacian
+    links = tuple((i, j) for i in range(5) for j in range(5) if lap[i, j] < 0)
+    per_link = DelayInput(0.14, 0.14, links=links, per_link=lambda t: np.full(len(links), 0.14),
+                          own=lambda t: np.full(5, 0.14))
+    law = LinearDelayLaw(F0=d.K, F1=np.zeros_like(d.K), G=d.Phi @ d.K)
+    traj = simulate(spec.A, spec.B, law, lap, shared.x[0], 1.0, 1e-3, per_link)
+    np.testing.assert_allclose(traj.x, shared.x, atol=1e-12)
+    np.testing.assert_allclose(traj.z, shared.z, atol=1e-12)
+
+
+def test_time_varying_delay_uses_the_schedule():
+    tau = lambda t: 0.1 + 0.05 * np.cos(t)  # noqa: E731  (Fig. 3.14)
+    spec, d, _ = thesis_loop(0.14, 0.01)
+    law = LinearDelayLaw(F0=d.K, F1=np.zeros_like(d.K), G=d.Phi @ d.K)
+    x0 = np.ones((5, 4))
+    traj = simulate(spec.A, spec.B, law, spec.laplacian, x0, 5.0, 1e-3, DelayInput(0.05, 0.15, shared=tau))
+    np.testing.assert_allclose(traj.tau, tau(traj.t), atol=1e-15)
+    assert np.all(np.isfinite(traj.x))
+
+
+def test_rejections():
+    with pytest.raises(SimulationError, match="below dt"):
+        simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
+                 1.0, 0.01, DelayInput.fixed(0.005))
+    with pytest.raises(SimulationError, match="whole number"):
+        simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
+                 1.0005, 0.001 * 1.3, DelayInput.fixed(0.5))
