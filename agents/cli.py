@@ -7,9 +7,13 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from agents.progress import Progress
 from agents.scenario import ScenarioError, load
 from designer.delay_bounds import SoundnessError
+from designer.chapter4 import Chapter4Infeasible
+from designer.chapter5 import SearchFailed
 from designer.distributed_gain import DesignInfeasible
 from designer.lqr import ModelError
 from designer.simulate import SimulationError
@@ -27,6 +31,26 @@ def _fmt(x: object, digits: int = 4) -> str:
 
 def design_table(doc: dict) -> str:
     """The short table printed by ``zennet design``."""
+    if doc["method"] == "delayed_output_feedback":
+        interval = doc["stable_tau_interval"]
+        rows = [("case", doc["case"]), ("k1, k2", f"{doc['k1']:.4f}, {doc['k2']:.4f}"),
+                ("tau [s]", _fmt(doc["tau"])), ("objective", _fmt(doc["objective"], 4)),
+                ("alpha certified (Prop. 5.3.1)", _fmt(doc["alpha_certified"])),
+                ("alpha certified, max at these gains", _fmt(doc["alpha_certified_max"])),
+                ("alpha exact (decay rate)", _fmt(doc["alpha_exact"])),
+                ("stable for fixed tau in [s]", "-" if interval is None else f"[{interval[0]:.4f}, {interval[1]:.4f}]"),
+                ("evaluations", str(doc["evaluations"]))]
+        if "lmi_design" in doc:
+            lmi = doc["lmi_design"]
+            rows.append(("LMI-objective design (k1, k2, tau, alpha)",
+                         f"{lmi['k1']:.4f}, {lmi['k2']:.4f}, {lmi['tau']:.4f}, {lmi['alpha']:.4f}"))
+        return _table_text(rows)
+    if doc["method"] != "lqr_two_step":
+        rows = [("K", np.array2string(np.asarray(doc["K"]), precision=4).replace("\n", "")),
+                ("cost bound", _fmt(doc["cost_bound"], 3))]
+        rows += [(("exact delay margin" if k == "exact" else f"delay bound {k}") + " [s]", _fmt(v))
+                 for k, v in doc["delay_bounds"].items() if v is not None]
+        return _table_text(rows)
     rows = [
         ("node LQR cost Trace(P)", _fmt(doc["node_cost"], 2)),
         ("Phi", ", ".join(f"{v:.4f}" for v in _diag(doc["Phi"]))),
@@ -38,6 +62,10 @@ def design_table(doc: dict) -> str:
     for key, val in doc["delay_bounds"].items():
         label = {"exact": "exact delay margin"}.get(key, f"delay bound {key}")
         rows.append((label + " [s]", _fmt(val)))
+    return _table_text(rows)
+
+
+def _table_text(rows: list[tuple[str, object]]) -> str:
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
@@ -47,13 +75,11 @@ def _diag(m: list[list[float]]) -> list[float]:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from designer.design import design_chapter3
+    from agents.designs import run_design
 
     scenario = load(args.config)
     progress = Progress(verbose=args.verbose, quiet=args.quiet)
-    spec = scenario.chapter3_spec()
-    result = design_chapter3(spec, progress)
-    doc = {"scenario": scenario.name, **result.to_json(spec)}
+    doc = run_design(scenario, progress)
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -61,8 +87,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     tmp.replace(out)  # atomic: a crash never leaves a half-written design.json
     progress.clear()
     if not args.quiet:
-        print(f"{scenario.name}: {spec.n_agents} agents, {scenario.graph.topology}, "
-              f"{result.certificate} certificate")
+        print(f"{scenario.name}: {scenario.graph.n} agents, {scenario.graph.topology}, {doc['method']}")
         print(design_table(doc))
         print(f"wrote {out}")
     return 0
@@ -86,12 +111,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.quiet and args.sweep_delay is None:
         rows = [("converged", result["converged"]), ("settling time [s]", _fmt(result["settling_time"], 3)),
                 ("cost J", _fmt(result["cost"], 2)), ("max |u|", _fmt(result["max_abs_u"], 3)),
-                ("decay rate [1/s]", _fmt(result["decay_rate"], 4)),
-                ("exact delay margin [s]", _fmt(result["exact_margin"])),
-                ("baseline (no relative info) J", _fmt(result["baseline_without_relative"]["cost"], 2)),
-                ("simulation wall time [s]", _fmt(result["simulation_seconds"], 3))]
-        width = max(len(k) for k, _ in rows)
-        print("\n".join(f"  {k:<{width}}  {v}" for k, v in rows))
+                ("decay rate [1/s]", _fmt(result["decay_rate"], 4)), ("delay tau [s]", _fmt(result["tau"]))]
+        if result["exact_margin"] is not None:
+            rows.append(("exact delay margin [s]", _fmt(result["exact_margin"])))
+        if "baseline_without_relative" in result:
+            rows.append(("baseline (no relative info) J", _fmt(result["baseline_without_relative"]["cost"], 2)))
+        rows.append(("simulation wall time [s]", _fmt(result["simulation_seconds"], 3)))
+        print(_table_text(rows))
     if not args.quiet:
         print(f"wrote {outdir}")
     return 0
@@ -138,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"zennet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (ModelError, DesignInfeasible) as exc:
+    except (ModelError, DesignInfeasible, Chapter4Infeasible, SearchFailed) as exc:
         print(f"zennet: design failed: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except SimulationError as exc:

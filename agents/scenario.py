@@ -19,9 +19,16 @@ from designer.design import DELAY_METHODS, Chapter3Spec
 from designer.lqr import controllable
 
 MAX_FILE_BYTES = 1 << 20
-DESIGN_METHODS = ("lqr_two_step",)
-LATER_METHODS = ("delay_independent", "delay_dependent_fixed", "delay_dependent_varying",
-                 "delayed_output_feedback")
+CHAPTER4_METHODS = ("delay_independent", "delay_dependent_fixed", "delay_dependent_varying")
+DESIGN_METHODS = ("lqr_two_step",) + CHAPTER4_METHODS + ("delayed_output_feedback",)
+DESIGN_KEYS = {
+    "lqr_two_step": ("Q1", "Q2", "R", "vertices"),
+    "delay_independent": ("Q", "R", "H", "tau"),
+    "delay_dependent_fixed": ("Q", "R", "H", "tau", "alpha0", "alpha1", "search_alpha"),
+    "delay_dependent_varying": ("Q", "R", "H", "tau_max"),
+    "delayed_output_feedback": ("beta", "formation", "case", "alpha", "k1", "k2", "tau", "weights",
+                                "max_evaluations", "n_parts", "objective"),
+}
 CERTIFICATES = ("modal", "vertices", "network")
 
 
@@ -38,7 +45,18 @@ def _double_integrator_2d() -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-MODELS = {"double_integrator_2d": _double_integrator_2d}
+def _double_integrator_2d_xv() -> tuple[np.ndarray, np.ndarray]:
+    """(5.3): state [x, vx, y, vy], input [ax, ay]."""
+    a = np.zeros((4, 4))
+    a[0, 1] = a[2, 3] = 1.0
+    b = np.zeros((4, 2))
+    b[1, 0] = b[3, 1] = 1.0
+    return a, b
+
+
+MODELS = {"double_integrator_2d": _double_integrator_2d, "double_integrator_2d_xv": _double_integrator_2d_xv}
+#: the preset's position states, and its position output C (for chapter 5)
+MODEL_POSITIONS = {"double_integrator_2d": (0, 1), "double_integrator_2d_xv": (0, 2)}
 
 
 @dataclass(frozen=True)
@@ -59,11 +77,15 @@ class Graph:
 
 @dataclass(frozen=True)
 class DesignSection:
+    """[design]: Q1, Q2, R weigh the cost (for chapter 4, Q1 = Q and Q2 = 0: the cost (4.16));
+    ``extra`` holds the method's other validated keys (H, tau, formation, bounds, ...)."""
+
     method: str
     Q1: np.ndarray
     Q2: np.ndarray
     R: np.ndarray
     vertices: bool
+    extra: dict
 
 
 @dataclass(frozen=True)
@@ -72,6 +94,7 @@ class Analysis:
     n_parts: tuple[int, ...]
     tol: float
     certificate: str | None
+    given: bool = True  # False: no [analysis] section in the file
 
 
 DELAY_KINDS = ("fixed", "sinusoid", "uniform", "trace")
@@ -135,6 +158,46 @@ class Scenario:
     run: RunSection
     source: str  # the file's text, kept for metadata
     base_dir: Path = Path(".")
+
+    def design_spec(self):
+        """The designer input for this scenario's method."""
+        method = self.design.method
+        if method == "lqr_two_step":
+            return self.chapter3_spec()
+        if method in CHAPTER4_METHODS:
+            from designer.delay_dependent_design import Chapter4Spec
+
+            x = self.design.extra
+            return Chapter4Spec(
+                method=method, A=self.agent.A, B=self.agent.B, H=x["H"], Q=self.design.Q1, R=self.design.R,
+                laplacian=self.graph.laplacian, topology=self.graph.topology, tau=x.get("tau", 0.1),
+                tau_max=x.get("tau_max", 0.1), alpha0=x.get("alpha0", 3.0), alpha1=x.get("alpha1", 3.0),
+                search_alpha=x.get("search_alpha", False),
+                analysis_methods=self.analysis.methods if self.analysis.given else ("exact",),
+                n_parts=self.analysis.n_parts, tol=self.analysis.tol,
+                certificate=self.analysis.certificate or "modal")
+        from designer.chapter5 import OutputPlant
+        from designer.output_feedback_design import Chapter5Spec
+
+        x = self.design.extra
+        bounds = {"k1": x["k1"], "k2": x["k2"], "tau": x["tau"]}
+        if x["case"] == "B":
+            bounds["alpha"] = x["alpha"]
+        return Chapter5Spec(
+            plant=OutputPlant(self.agent.A, self.agent.B, self.agent.C), laplacian=self.graph.laplacian,
+            formation=self.formation_states(), beta=x["beta"], case=x["case"], bounds=bounds,
+            alpha=x["alpha"] if x["case"] == "A" else None, weights=x["weights"],
+            max_evaluations=x["max_evaluations"], n_parts=x["n_parts"], objective=x["objective"],
+            topology=self.graph.topology)
+
+    def formation_states(self) -> np.ndarray | None:
+        """Target states x_f (N x n) of a chapter 5 formation: positions set, every other state 0."""
+        formation = self.design.extra.get("formation")
+        if formation is None:
+            return None
+        out = np.zeros((self.graph.n, self.agent.A.shape[0]))
+        out[:, list(self.agent.positions)] = formation
+        return out
 
     def chapter3_spec(self) -> Chapter3Spec:
         return Chapter3Spec(
@@ -247,12 +310,17 @@ def _agent(doc: dict) -> Agent:
         if np.linalg.matrix_rank(b) < b.shape[1]:
             raise ScenarioError("agent.B: columns are linearly dependent; remove redundant inputs")
     n = a.shape[0]
-    c = _matrix("agent.C", t["C"]) if "C" in t else np.eye(n)
+    if "C" in t:
+        c = _matrix("agent.C", t["C"])
+    elif model == "double_integrator_2d_xv":
+        c = np.eye(n)[list(MODEL_POSITIONS[model])]  # position output (5.3)
+    else:
+        c = np.eye(n)  # state output: chapters 3 and 4 sense relative states
     if c.shape[1] != n:
         raise ScenarioError(f"agent.C: has {c.shape[1]} columns, needs {n} (the size of A)")
     if not controllable(a, b):
         raise ScenarioError("agent: (A, B) is not controllable; every state must be reachable from the inputs")
-    default = (0, 1) if n >= 2 else (0,)
+    default = MODEL_POSITIONS.get(model, (0, 1) if n >= 2 else (0,))
     pos = t.get("positions", list(default))
     if not isinstance(pos, list) or not pos or not all(
             isinstance(p, int) and not isinstance(p, bool) and 0 <= p < n for p in pos) or len(set(pos)) != len(pos):
@@ -295,22 +363,94 @@ def _graph(doc: dict) -> Graph:
     return Graph(n, topo, lap)
 
 
-def _design(doc: dict, n: int, m: int) -> DesignSection:
+def _design(doc: dict, agent: "Agent", n_agents: int) -> DesignSection:
     t = _table(doc, "design")
-    _no_unknown("design", t, ("method", "Q1", "Q2", "R", "vertices"))
-    method = t.get("method")
-    if method in LATER_METHODS:
-        raise ScenarioError(f"design.method: {method!r} is not available in this version; "
-                            "use \"lqr_two_step\"")
-    method = _choice("design.method", method, DESIGN_METHODS)
-    for key in ("Q1", "Q2", "R"):
+    method = _choice("design.method", t.get("method"), DESIGN_METHODS)
+    _no_unknown("design", t, ("method",) + DESIGN_KEYS[method])
+    n, m = agent.B.shape
+    if method == "lqr_two_step":
+        for key in ("Q1", "Q2", "R"):
+            if key not in t:
+                raise ScenarioError(f"design.{key}: missing; give a scalar (times identity) or a matrix")
+        q1 = _psd("design.Q1", _matrix("design.Q1", t["Q1"], square_size=n), strict=False)
+        q2 = _psd("design.Q2", _matrix("design.Q2", t["Q2"], square_size=n), strict=False)
+        r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
+        return DesignSection(method, q1, q2, r, _bool("design.vertices", t.get("vertices", False)), {})
+    if method in CHAPTER4_METHODS:
+        for key in ("Q", "R", "H"):
+            if key not in t:
+                raise ScenarioError(f"design.{key}: missing; {method} needs Q, R and H")
+        q = _psd("design.Q", _matrix("design.Q", t["Q"], square_size=n), strict=True)
+        r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
+        h = _matrix("design.H", t["H"], shape=(m, n))
+        extra: dict = {"H": h}
+        if method == "delay_dependent_varying":
+            if "tau_max" not in t:
+                raise ScenarioError("design.tau_max: missing; give the largest delay (s), e.g. tau_max = 0.1")
+            extra["tau_max"] = _positive("design.tau_max", t["tau_max"])
+        else:
+            if method == "delay_dependent_fixed" and "tau" not in t:
+                raise ScenarioError("design.tau: missing; give the known delay (s), e.g. tau = 0.1")
+            extra["tau"] = _positive("design.tau", t.get("tau", 0.1))
+        if method == "delay_dependent_fixed":
+            extra["alpha0"] = _positive("design.alpha0", t.get("alpha0", 3.0))
+            extra["alpha1"] = _positive("design.alpha1", t.get("alpha1", 3.0))
+            extra["search_alpha"] = _bool("design.search_alpha", t.get("search_alpha", False))
+        return DesignSection(method, q, np.zeros((n, n)), r, False, extra)
+    return _design_chapter5(t, agent, n_agents)
+
+
+def _positive(field: str, val: Any) -> float:
+    x = _number(field, val)
+    if not x > 0:
+        raise ScenarioError(f"{field}: must be > 0, got {x}")
+    return x
+
+
+def _range(field: str, val: Any) -> tuple[float, float]:
+    if not isinstance(val, list) or len(val) != 2:
+        raise ScenarioError(f"{field}: give a search range [low, high], e.g. {field.split('.')[-1]} = [1, 15]")
+    lo, hi = _number(f"{field}[0]", val[0]), _number(f"{field}[1]", val[1])
+    if not 0 < lo < hi:
+        raise ScenarioError(f"{field}: need 0 < low < high, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def _design_chapter5(t: dict, agent: "Agent", n_agents: int) -> DesignSection:
+    n, m = agent.B.shape
+    if agent.C.shape[0] != m:
+        raise ScenarioError(f"agent.C: chapter 5 needs as many outputs as inputs ({m}); give C with {m} rows, "
+                            "or use model = \"double_integrator_2d_xv\"")
+    case = _choice("design.case", t.get("case"), ("A", "B"))
+    extra: dict = {"case": case, "beta": _positive("design.beta", t.get("beta", 0.1))}
+    if "formation" not in t:
+        raise ScenarioError("design.formation: missing; give one position row per agent, e.g. [[3, 3], [-3, 3], ...]")
+    extra["formation"] = _matrix("design.formation", t["formation"], shape=(n_agents, len(agent.positions)))
+    for key in ("k1", "k2", "tau"):
         if key not in t:
-            raise ScenarioError(f"design.{key}: missing; give a scalar (times identity) or a matrix")
-    q1 = _psd("design.Q1", _matrix("design.Q1", t["Q1"], square_size=n), strict=False)
-    q2 = _psd("design.Q2", _matrix("design.Q2", t["Q2"], square_size=n), strict=False)
-    r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
-    vertices = _bool("design.vertices", t.get("vertices", False))
-    return DesignSection(method, q1, q2, r, vertices)
+            raise ScenarioError(f"design.{key}: missing; give the search range, e.g. {key} = [1, 15]")
+        extra[key] = _range(f"design.{key}", t[key])
+    if case == "A":
+        if isinstance(t.get("alpha"), list) or "alpha" not in t:
+            raise ScenarioError("design.alpha: case A needs the fixed decay rate, e.g. alpha = 1.0")
+        extra["alpha"] = _positive("design.alpha", t["alpha"])
+    else:
+        if "alpha" not in t:
+            raise ScenarioError("design.alpha: case B needs the decay-rate range, e.g. alpha = [0.5, 1.5]")
+        extra["alpha"] = _range("design.alpha", t["alpha"])
+    weights = t.get("weights", [1.0, 1.0, 1.0])
+    if not isinstance(weights, list) or len(weights) != 3:
+        raise ScenarioError("design.weights: give three weights [W1, W2, W3] for k1, k2 and tau")
+    extra["weights"] = tuple(_number("design.weights", w) for w in weights)
+    extra["max_evaluations"] = _int("design.max_evaluations", t.get("max_evaluations", 500))
+    if not 1 <= extra["max_evaluations"] <= 1_000_000:
+        raise ScenarioError("design.max_evaluations: must be between 1 and 1000000")
+    extra["n_parts"] = _int("design.n_parts", t.get("n_parts", 1))
+    if not 1 <= extra["n_parts"] <= 8:
+        raise ScenarioError("design.n_parts: must be between 1 and 8")
+    extra["objective"] = _choice("design.objective", t.get("objective", "lmi"), ("lmi", "exact"))
+    eye_n, eye_m = np.eye(n), np.eye(m)
+    return DesignSection("delayed_output_feedback", eye_n, np.zeros((n, n)), eye_m, False, extra)
 
 
 def _analysis(doc: dict) -> Analysis:
@@ -334,7 +474,7 @@ def _analysis(doc: dict) -> Analysis:
     cert = t.get("certificate")
     if cert is not None:
         cert = _choice("analysis.certificate", cert, CERTIFICATES)
-    return Analysis(methods, tuple(dict.fromkeys(parts_t)), tol, cert)
+    return Analysis(methods, tuple(dict.fromkeys(parts_t)), tol, cert, given="analysis" in doc)
 
 
 def _delay(doc: dict, base_dir: Path) -> DelaySection:
@@ -440,7 +580,7 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
         raise ScenarioError("name: use letters, digits, '-', '_' or '.', e.g. name = \"ch3_ring5\"")
     agent = _agent(doc)
     graph = _graph(doc)
-    design = _design(doc, agent.A.shape[0], agent.B.shape[1])
+    design = _design(doc, agent, graph.n)
     base = base_dir if base_dir is not None else Path(".")
     return Scenario(name, agent, graph, design, _analysis(doc), _delay(doc, base),
                     _run(doc, graph.n, agent.A.shape[0]), text, base)

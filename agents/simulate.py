@@ -13,56 +13,20 @@ import numpy as np
 from agents.recording import McapRecorder
 from agents.scenario import Scenario, ScenarioError
 from designer import graphs, metrics
-from designer.delay_bounds import exact_margin
+from agents.designs import DesignedLaw, load_design, run_design
 from designer.design import design_chapter3
-from designer.modal import ModalSystem
-from designer.simulate import DelayInput, LinearDelayLaw, Trajectory, simulate
+from designer.simulate import DelayInput, Trajectory, simulate
 from zennet import delay_models
 
 
-@dataclass(frozen=True)
-class Gains:
-    """What the simulator needs from a chapter 3 design."""
-
-    K: np.ndarray
-    Phi: np.ndarray
-    exact_margin: float
-    document: dict  # the design.json document (or the on-the-fly equivalent)
-
-    def law(self, relative: bool = True) -> LinearDelayLaw:
-        """(3.58): u_i = -K x_i - Phi K z_i(t - tau); relative = False is the plain LQR baseline."""
-        g = self.Phi @ self.K if relative else np.zeros_like(self.K)
-        return LinearDelayLaw(F0=self.K, F1=np.zeros_like(self.K), G=g)
-
-
-def gains_from_design_file(path: Path, scenario: Scenario) -> Gains:
-    try:
-        doc = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"--design: cannot read {path} ({exc})") from exc
-    if doc.get("method") != "lqr_two_step":
-        raise ScenarioError(f"--design: method {doc.get('method')!r} is not simulated yet; use lqr_two_step")
-    k, phi = np.asarray(doc.get("K"), float), np.asarray(doc.get("Phi"), float)
-    n, m = scenario.agent.B.shape
-    if k.shape != (m, n) or phi.shape != (m, m):
-        raise ScenarioError(f"--design: K must be {m}x{n} and Phi {m}x{m} for this scenario's agent")
-    exact = doc.get("delay_bounds", {}).get("exact")
-    if exact is None:
-        exact = _exact(scenario, k, phi)
-    return Gains(k, phi, math.inf if exact == "inf" else float(exact), doc)
-
-
-def _exact(scenario: Scenario, k: np.ndarray, phi: np.ndarray) -> float:
-    a, b = scenario.agent.A, scenario.agent.B
-    spec = graphs.spectrum(scenario.graph.laplacian, scenario.graph.topology)
-    return exact_margin(ModalSystem(F=a - b @ k, G=b @ phi @ k, spectrum=spec)).tau
-
-
-def design_gains(scenario: Scenario) -> Gains:
-    """Design on the fly (gains and the exact margin only; ``zennet design`` gives the bounds)."""
-    spec = replace(scenario.chapter3_spec(), analysis_methods=("exact",))
-    d = design_chapter3(spec)
-    return Gains(d.K, d.Phi, d.exact.tau, {"scenario": scenario.name, **d.to_json(spec)})
+def design_on_the_fly(scenario: Scenario, say) -> DesignedLaw:
+    """Chapter 3: gains and the exact margin only (``zennet design`` gives the bounds); chapters 4
+    and 5: the full design (chapter 5 runs its DIRECT search)."""
+    if scenario.design.method == "lqr_two_step":
+        spec = replace(scenario.chapter3_spec(), analysis_methods=("exact",))
+        d = design_chapter3(spec)
+        return DesignedLaw(scenario, {"scenario": scenario.name, **d.to_json(spec)})
+    return DesignedLaw(scenario, run_design(scenario, say))
 
 
 def directed_links(lap: np.ndarray) -> tuple[tuple[int, int], ...]:
@@ -88,28 +52,35 @@ def delay_input(scenario: Scenario, duration: float, tau: float | None = None) -
                       own=lambda t: np.array([m(t) for m in own_models]))
 
 
-def run(scenario: Scenario, gains: Gains, relative: bool = True, tau: float | None = None,
+def run(scenario: Scenario, design: DesignedLaw, relative: bool = True, tau: float | None = None,
         duration: float | None = None) -> Trajectory:
+    """The reference trajectory. Chapter 5's delay is its designed one unless ``tau`` overrides it."""
     duration = duration or scenario.run.duration
     a, b = scenario.agent.A, scenario.agent.B
     x0 = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
-    return simulate(a, b, gains.law(relative), scenario.graph.laplacian, x0, duration, scenario.run.dt,
+    if tau is None and design.design_tau is not None:
+        tau = design.design_tau
+    return simulate(a, b, design.law(relative), scenario.graph.laplacian, x0, duration, scenario.run.dt,
                     delay_input(scenario, duration, tau))
 
 
-def score(scenario: Scenario, traj: Trajectory) -> dict:
+def score(scenario: Scenario, design: DesignedLaw, traj: Trajectory) -> dict:
+    """summary.json figures; the cost is (3.8) for chapter 3, (4.16) for chapter 4 (Q2 = 0) and the
+    unweighted integral of |X - X_f|^2 + |U|^2 for chapter 5."""
     d = scenario.design
-    return metrics.summary(traj.t, traj.x, traj.u, d.Q1, d.Q2, d.R, scenario.graph.laplacian,
-                           list(scenario.agent.positions))
+    targets = design.targets
+    pos = list(scenario.agent.positions)
+    return metrics.summary(traj.t, traj.x, traj.u, d.Q1, d.Q2, d.R, scenario.graph.laplacian, pos,
+                           None if targets is None else targets[:, pos])
 
 
-def record(path: Path, scenario: Scenario, gains: Gains, traj: Trajectory, run_id: str) -> None:
+def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory, run_id: str) -> None:
     """Write the trajectory in the shared MCAP layout (every step, every agent)."""
     lap = scenario.graph.laplacian
     n_agents = lap.shape[0]
     neigh = {i: graphs.neighbours(lap, i) for i in range(n_agents)}
     link_index = {link: e for e, link in enumerate(traj.links)}
-    with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source, gains.document,
+    with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source, design.document,
                       versions=_versions()) as rec:
         for k, t in enumerate(traj.t):
             t = float(t)
@@ -144,16 +115,19 @@ def parse_sweep(text: str) -> np.ndarray:
     return np.round(a + c * np.arange(int(math.floor((b - a) / c + 1e-9)) + 1), 12)
 
 
-def sweep(scenario: Scenario, gains: Gains, taus: np.ndarray, say) -> dict:
+def sweep(scenario: Scenario, design: DesignedLaw, taus: np.ndarray, say) -> dict:
     """Fig. 3.22: J against a fixed tau with relative information, and the plain LQR line."""
+    if design.method == "delayed_output_feedback":
+        raise ScenarioError("--sweep-delay: chapter 5 loops are unstable without their delay; sweep "
+                            "chapter 3 or 4 designs")
     dt = scenario.run.dt
-    base = score(scenario, run(scenario, gains, relative=False, tau=0.0))["cost"]
+    base = score(scenario, design, run(scenario, design, relative=False, tau=0.0))["cost"]
     rows = []
     for tau in taus:
         tau_f = float(tau)
         if 0 < tau_f < dt:
             raise ScenarioError(f"--sweep-delay: tau = {tau_f:g} s is below run.dt = {dt:g} s")
-        s = score(scenario, run(scenario, gains, relative=True, tau=tau_f))
+        s = score(scenario, design, run(scenario, design, relative=True, tau=tau_f))
         rows.append({"tau": tau_f, "cost": s["cost"], "converged": s["converged"]})
         say(f"  tau = {tau_f:.4f} s  J = {s['cost'] if s['cost'] is None else round(s['cost'], 3)}")
     crossover = None
@@ -163,39 +137,45 @@ def sweep(scenario: Scenario, gains: Gains, taus: np.ndarray, say) -> dict:
             crossover = lo["tau"] + f * (hi["tau"] - lo["tau"])
             break
     return {"scenario": scenario.name, "duration": scenario.run.duration, "cost_without_relative": base,
-            "exact_margin": gains.exact_margin, "crossover_tau": crossover, "rows": rows}
+            "exact_margin": design.exact_margin, "crossover_tau": crossover, "rows": rows}
 
 
 def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
          duration: float | None, sweep_spec: str | None, figures: bool, say) -> dict:
     outdir.mkdir(parents=True, exist_ok=True)
-    gains = gains_from_design_file(design_file, scenario) if design_file else design_gains(scenario)
-    (outdir / "design.json").write_text(json.dumps(gains.document, indent=2) + "\n")
+    design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
+    (outdir / "design.json").write_text(json.dumps(design.document, indent=2) + "\n")
     if sweep_spec is not None:
         taus = parse_sweep(sweep_spec)
         say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
-        curve = sweep(scenario, gains, taus, say)
+        curve = sweep(scenario, design, taus, say)
         (outdir / "sweep.json").write_text(json.dumps(curve, indent=2) + "\n")
         if figures:
             from agents import figures as fig
 
             fig.sweep_plot(curve, outdir / "sweep.png")
         say(f"crossover (relative information stops paying off): {curve['crossover_tau']} s; "
-            f"exact margin {gains.exact_margin:.4f} s")
+            f"exact margin {design.exact_margin:.4f} s")
         return curve
     start = time.perf_counter()
-    traj = run(scenario, gains, relative=True, tau=tau, duration=duration)
+    traj = run(scenario, design, relative=True, tau=tau, duration=duration)
     sim_seconds = time.perf_counter() - start
-    baseline = run(scenario, gains, relative=False, tau=tau, duration=duration)
-    summary = score(scenario, traj)
+    summary = score(scenario, design, traj)
+    applied = tau if tau is not None else design.design_tau
     summary.update({
-        "scenario": scenario.name, "delay_kind": "fixed" if tau is not None else scenario.delay.kind,
-        "tau": tau if tau is not None else scenario.delay.params.get("tau"),
-        "per_link": scenario.delay.per_link and tau is None, "duration": float(traj.t[-1]),
-        "dt": traj.dt, "exact_margin": gains.exact_margin, "simulation_seconds": sim_seconds,
-        "baseline_without_relative": score(scenario, baseline),
+        "scenario": scenario.name, "method": design.method,
+        "delay_kind": "fixed" if applied is not None else scenario.delay.kind,
+        "tau": applied if applied is not None else scenario.delay.params.get("tau"),
+        "per_link": scenario.delay.per_link and applied is None, "duration": float(traj.t[-1]),
+        "dt": traj.dt, "exact_margin": design.exact_margin, "simulation_seconds": sim_seconds,
     })
-    record(outdir / "trajectory.mcap", scenario, gains, traj, run_id=f"{scenario.name}-sim")
+    if design.method != "delayed_output_feedback":  # without z a chapter 5 loop is not stabilisable
+        baseline = run(scenario, design, relative=False, tau=tau, duration=duration)
+        summary["baseline_without_relative"] = score(scenario, design, baseline)
+    else:
+        summary["stable_tau_interval"] = design.document.get("stable_tau_interval")
+        summary["final_formation"] = traj.x[-1][:, list(scenario.agent.positions)].tolist()
+    record(outdir / "trajectory.mcap", scenario, design, traj, run_id=f"{scenario.name}-sim")
     (outdir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if figures:
         from agents import figures as fig

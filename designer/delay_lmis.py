@@ -29,9 +29,17 @@ METHODS = ("implicit", "discretized", "descriptor")
 class DelayLmi:
     """A compiled delay LMI: :meth:`check` sets tau and solves."""
 
-    def __init__(self, system: StrictLmiSystem, set_tau: Callable[[float], None]) -> None:
+    def __init__(self, system: StrictLmiSystem, set_tau: Callable[[float], None],
+                 set_system: Callable[[np.ndarray, Sequence[np.ndarray]], None] | None = None) -> None:
         self.system = system
         self._set_tau = set_tau
+        self._set_system = set_system
+
+    def set_system(self, a0: np.ndarray, a1s: Sequence[np.ndarray]) -> None:
+        """New A0 and A1 matrices for the next checks (same shapes; no recompile)."""
+        if self._set_system is None:
+            raise NotImplementedError("this LMI was compiled for fixed system matrices")
+        self._set_system(a0, a1s)
 
     @property
     def decision_variables(self) -> int:
@@ -78,11 +86,19 @@ def implicit(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:
 
 
 def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> DelayLmi:
-    """Proposition 5 (B.24)-(B.25), Gu's discretized Lyapunov-Krasovskii functional, h = tau / n_p."""
+    """Proposition 5 (B.24)-(B.25), Gu's discretized Lyapunov-Krasovskii functional, h = tau / n_p.
+
+    A0 and A1 are cvxpy parameters, so :meth:`DelayLmi.set_system` can change them without a
+    recompile (chapter 5 tests thousands of gain sets); the products (h/2) A' are parameters too,
+    which keeps the problem DPP.
+    """
     if n_parts < 1:
         raise ValueError(f"n_parts must be >= 1, got {n_parts}")
     n, npart = a0.shape[0], n_parts
-    h, half_h, inv_h = cp.Parameter(pos=True), cp.Parameter(pos=True), cp.Parameter(pos=True)
+    h, inv_h = cp.Parameter(pos=True), cp.Parameter(pos=True)
+    a0p, a1p = cp.Parameter((n, n)), [cp.Parameter((n, n)) for _ in a1s]
+    ha0t, ha1t = cp.Parameter((n, n)), [cp.Parameter((n, n)) for _ in a1s]  # (h/2) A0', (h/2) A1'
+    hr = cp.Parameter(pos=True)  # h/2 on the R terms
     p = cp.Variable((n, n), symmetric=True)
     q = [cp.Variable((n, n)) for _ in range(npart + 1)]
     s = [cp.Variable((n, n), symmetric=True) for _ in range(npart + 1)]
@@ -103,18 +119,18 @@ def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> 
     positive = [sym_bmat(lmi1, [n] * k1)]
 
     s_d = [s[i - 1] - s[i] for i in range(1, npart + 1)]  # (B.34)
-    for a1 in a1s:
+    for a1, ha1 in zip(a1p, ha1t):
         k2 = 2 + 2 * npart
         lmi2 = _grid(k2)
-        lmi2[0][0] = -p @ a0 - a0.T @ p - q[0] - q[0].T - s[0]  # (B.30)
+        lmi2[0][0] = -p @ a0p - a0p.T @ p - q[0] - q[0].T - s[0]  # (B.30)
         lmi2[0][1] = q[npart] - p @ a1  # (B.31)
         lmi2[1][1] = s[npart]  # (B.32)
         for i in range(1, npart + 1):
             qs, qd = q[i - 1] + q[i], q[i - 1] - q[i]
-            d0s = half_h * (a0.T @ qs) + half_h * (r(0, i - 1) + r(0, i)) - qd  # (B.39)
-            d1s = half_h * (a1.T @ qs) - half_h * (r(npart, i - 1) + r(npart, i))  # (B.40)
-            d0a = -half_h * (a0.T @ qd) - half_h * (r(0, i - 1) - r(0, i))  # (B.43)
-            d1a = -half_h * (a1.T @ qd) + half_h * (r(npart, i - 1) - r(npart, i))  # (B.44), ERRATA
+            d0s = ha0t @ qs + hr * (r(0, i - 1) + r(0, i)) - qd  # (B.39)
+            d1s = ha1 @ qs - hr * (r(npart, i - 1) + r(npart, i))  # (B.40)
+            d0a = -ha0t @ qd - hr * (r(0, i - 1) - r(0, i))  # (B.43)
+            d1a = -ha1 @ qd + hr * (r(npart, i - 1) - r(npart, i))  # (B.44), ERRATA
             cs, ca = 1 + i, 1 + npart + i
             lmi2[0][cs], lmi2[1][cs] = -d0s, -d1s
             lmi2[0][ca], lmi2[1][ca] = -d0a, -d1a
@@ -124,11 +140,19 @@ def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> 
             lmi2[ca][ca] = 3 * s_d[i - 1]
         positive.append(sym_bmat(lmi2, [n] * k2))
 
+    state = {"a0": np.asarray(a0, float), "a1s": [np.asarray(m, float) for m in a1s]}
+
     def set_tau(value: float) -> None:
         hv = value / npart
-        h.value, half_h.value, inv_h.value = hv, hv / 2.0, 1.0 / hv
+        h.value, inv_h.value, hr.value = hv, 1.0 / hv, hv / 2.0
+        a0p.value, ha0t.value = state["a0"], (hv / 2.0) * state["a0"].T
+        for par, hpar, m in zip(a1p, ha1t, state["a1s"]):
+            par.value, hpar.value = m, (hv / 2.0) * m.T
 
-    return DelayLmi(StrictLmiSystem(positive), set_tau)
+    def set_system(new_a0: np.ndarray, new_a1s: Sequence[np.ndarray]) -> None:
+        state["a0"], state["a1s"] = np.asarray(new_a0, float), [np.asarray(m, float) for m in new_a1s]
+
+    return DelayLmi(StrictLmiSystem(positive), set_tau, set_system)
 
 
 def descriptor(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:

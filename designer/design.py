@@ -74,17 +74,8 @@ class Chapter3Design:
     vertices: bool
     timings: dict[str, float] = field(default_factory=dict)
 
-    def delay_bounds(self, spec: Chapter3Spec) -> dict[str, float | None]:
-        """The design.json ``delay_bounds`` object: seconds, or null when not asked for."""
-        out: dict[str, float | None] = {"implicit": None}
-        out.update({f"discretized_np{k}": None for k in spec.n_parts})
-        out["descriptor"] = None
-        out["exact"] = None
-        for key, b in self.bounds.items():
-            out[key] = b.tau
-        if self.exact is not None:
-            out["exact"] = _json_float(self.exact.tau)
-        return out
+    def delay_bounds(self, spec: Chapter3Spec) -> dict[str, float | str | None]:
+        return delay_bounds_json(spec.n_parts, self.bounds, self.exact)
 
     def to_json(self, spec: Chapter3Spec) -> dict[str, Any]:
         """The design.json document (keys are the user's interface; see README)."""
@@ -108,13 +99,31 @@ class Chapter3Design:
             "delay_bounds": self.delay_bounds(spec),
             "delay_certificate": self.certificate,
             "delay_tolerance": spec.tol,
-            "exact_margin_per_mode": None if self.exact is None else
-            [{"lambda": lam, "tau": _json_float(t)} for lam, t in self.exact.per_mode],
+            "exact_margin_per_mode": exact_per_mode_json(self.exact),
             "decision_variables": self.decision_variables,
             "delay_bound_details": {k: b.as_dict() for k, b in self.bounds.items()},
             "timings": {k: round(v, 4) for k, v in self.timings.items()},
             "solver": solver_info(),
         }
+
+
+def delay_bounds_json(n_parts: tuple[int, ...], bounds: dict[str, DelayBound],
+                      exact: ExactMargin | None) -> dict[str, float | str | None]:
+    """The design.json ``delay_bounds`` object: seconds, null when not asked for, "inf" for stable
+    at every delay."""
+    out: dict[str, float | str | None] = {"implicit": None}
+    out.update({f"discretized_np{k}": None for k in n_parts})
+    out["descriptor"] = None
+    out["exact"] = None
+    for key, b in bounds.items():
+        out[key] = b.tau
+    if exact is not None:
+        out["exact"] = _json_float(exact.tau)
+    return out
+
+
+def exact_per_mode_json(exact: ExactMargin | None) -> list[dict] | None:
+    return None if exact is None else [{"lambda": lam, "tau": _json_float(t)} for lam, t in exact.per_mode]
 
 
 def _json_float(x: float) -> float | str:
@@ -126,6 +135,43 @@ def _timed(timings: dict[str, float], key: str, fn: Callable[[], Any]) -> Any:
     out = fn()
     timings[key] = time.perf_counter() - start
     return out
+
+
+def analyse_delays(system: ModalSystem, methods: tuple[str, ...], n_parts: tuple[int, ...], tol: float,
+                   certificate: str, lap: np.ndarray, say: Progress,
+                   timings: dict[str, float]) -> tuple[ExactMargin | None, dict[str, DelayBound], dict[str, int]]:
+    """Step 4-5 of ``zennet design`` for any loop x_l' = F x_l - lambda_l G x_l(t - tau): the exact
+    margin (always computed when any bound is asked for: it ends every bisection) and the bounds."""
+    exact = None
+    if methods:
+        exact = _timed(timings, "exact", lambda: exact_margin(system))
+        say(f"exact delay margin {exact.tau:.6g} s (limiting lambda = {exact.limiting_lambda:.6g})")
+    bounds: dict[str, DelayBound] = {}
+    dof: dict[str, int] = {}
+    for method in methods:
+        if method == "exact":
+            continue
+        for parts in (n_parts if method == "discretized" else (1,)):
+            key = f"discretized_np{parts}" if method == "discretized" else method
+
+            def step_report(step: Step, key: str = key) -> None:
+                say(f"  {key}: tau = {step.tau:.6f} s {step.verdict.value:<10} "
+                    f"{1e3 * step.seconds:7.1f} ms {step.detail}")
+
+            say(f"{key}: bisection to {tol:g} s ({certificate} certificate)")
+
+            def run(method: str = method, parts: int = parts, report=step_report):
+                test = NetworkDelayTest(system, method, parts, certificate, lap)
+                return test, lmi_delay_bound(test, exact.tau, tol, report)
+
+            test, bound = _timed(timings, key, run)
+            bounds[key] = bound
+            dof[key] = test.decision_variables
+            say(f"{key}: {bound.tau if bound.tau is None else f'{bound.tau:.6f}'} s "
+                f"({len(bound.steps)} steps, {bound.seconds:.2f} s)")
+    if "exact" not in methods:
+        exact = None
+    return exact, bounds, dof
 
 
 def design_chapter3(spec: Chapter3Spec, progress: Progress | None = None) -> Chapter3Design:
@@ -157,36 +203,12 @@ def design_chapter3(spec: Chapter3Spec, progress: Progress | None = None) -> Cha
         return ps, pc, pk
 
     ps, pc, pk = _timed(timings, "costs", all_costs)
-    exact = None
-    if "exact" in spec.analysis_methods or any(m != "exact" for m in spec.analysis_methods):
-        exact = _timed(timings, "exact", lambda: exact_margin(system))
-        say(f"exact delay margin {exact.tau:.6g} s (limiting lambda = {exact.limiting_lambda:.6g})")
-    bounds: dict[str, DelayBound] = {}
-    dof: dict[str, int] = {}
+    exact, bounds, dof = analyse_delays(system, spec.analysis_methods, spec.n_parts, spec.tol,
+                                        spec.chosen_certificate, lap, say, timings)
     certificate = spec.chosen_certificate
-    for method in spec.analysis_methods:
-        if method == "exact":
-            continue
-        for n_parts in (spec.n_parts if method == "discretized" else (1,)):
-            key = f"discretized_np{n_parts}" if method == "discretized" else method
-
-            def step_report(step: Step, key: str = key) -> None:
-                say(f"  {key}: tau = {step.tau:.6f} s {step.verdict.value:<10} "
-                    f"{1e3 * step.seconds:7.1f} ms {step.detail}")
-
-            say(f"{key}: bisection to {spec.tol:g} s ({certificate} certificate)")
-            def run(method: str = method, n_parts: int = n_parts, report=step_report):
-                test = NetworkDelayTest(system, method, n_parts, certificate, lap)
-                return test, lmi_delay_bound(test, exact.tau, spec.tol, report)
-
-            test, bound = _timed(timings, key, run)
-            bounds[key] = bound
-            dof[key] = test.decision_variables
-            say(f"{key}: {bound.tau if bound.tau is None else f'{bound.tau:.6f}'} s "
-                f"({len(bound.steps)} steps, {bound.seconds:.2f} s)")
     return Chapter3Design(
         K=k, Phi=phi, P=lqr.P, T_hat=lqr.T_hat, node_cost=lqr.cost, spectrum=spec_l,
         cost_bound=gain.cost_bound, cost_bound_status=gain.status, cost_closed_loop=ps, cost_centralized=pc,
         cost_borrelli_keviczky=pk, closed_loop_stable=stable,
-        exact=exact if "exact" in spec.analysis_methods else None, bounds=bounds,
+        exact=exact, bounds=bounds,
         decision_variables=dof, certificate=certificate, vertices=spec.vertices, timings=timings)

@@ -106,7 +106,7 @@ def theorem_3_3_1(a_hat: np.ndarray, b_hat: np.ndarray, k_hat: np.ndarray, q1_ha
         w, z = blockdiag(w1, w2), blockdiag(z1, z2)
         for lam in (0.0, lam_hi):
             cons += mode_lmis(lam, w, z, use_354=True)
-        objective = n_agents * cp.trace(z)
+        objective = cp.trace(z)  # times N below: scaling the objective by N = 5000 broke Clarabel
     else:
         for lam, mult in zip(eigenvalues, multiplicities):
             w1 = cp.Variable((nm, nm), symmetric=True) if nm else None
@@ -125,4 +125,5 @@ def theorem_3_3_1(a_hat: np.ndarray, b_hat: np.ndarray, k_hat: np.ndarray, q1_ha
         raise DesignInfeasible(f"Theorem 3.3.1 LMIs (3.32)-(3.33): solver status {prob.status}")
     w2v, y2v = np.asarray(w2.value), np.asarray(y2.value)
     phi = y2v @ np.linalg.inv(w2v) @ np.linalg.inv(k2)
-    return DistributedGain(Phi=phi, cost_bound=float(prob.value), status=str(prob.status), W2=w2v, Y2=y2v)
+    bound = float(prob.value) * (n_agents if vertices else 1)
+    return DistributedGain(Phi=phi, cost_bound=bound, status=str(prob.status), W2=w2v, Y2=y2v)

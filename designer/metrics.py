@@ -65,11 +65,15 @@ def decay_rate(t: np.ndarray, x: np.ndarray, skip: float = 0.3, floor: float = 1
 
 def summary(t: np.ndarray, x: np.ndarray, u: np.ndarray, q1: np.ndarray, q2: np.ndarray, r: np.ndarray,
             laplacian: np.ndarray, positions: list[int], targets: np.ndarray | None = None) -> dict:
-    """The keys of summary.json / report.json: converged, settling_time, cost, max_abs_u, decay_rate."""
+    """The keys of summary.json / report.json: converged, settling_time, cost, max_abs_u, decay_rate.
+
+    With formation ``targets`` (N x len(positions)) everything is measured on X - X_f (5.16).
+    """
     dev = deviation(x, positions, targets)
     settle = settling_time(t, dev) if np.all(np.isfinite(dev)) else None
-    rate = decay_rate(t, x if targets is None else x - _target_states(x, positions, targets))
-    cost = lqr_cost(t, x, u, q1, q2, r, laplacian)
+    err = x if targets is None else x - _target_states(x, positions, targets)  # X - X_f (5.16)
+    rate = decay_rate(t, err)
+    cost = lqr_cost(t, err, u, q1, q2, r, laplacian)
     return {
         "converged": settle is not None and bool(dev[-1] <= 0.01 * dev[0]),
         "settling_time": settle,

@@ -11,8 +11,9 @@ With a shared delay (per_link = false) z = (L (x) I) X(t - tau), i.e. (3.59)-(3.
 
 Delayed values between grid points come from cubic Hermite interpolation of the stored states and
 derivatives (fourth-order accurate, like RK4 itself); before t = 0 the history is x(theta) = x(0).
-The delay must be 0 (an ODE) or at least dt everywhere, so that a delayed point never falls inside
-the step being computed. One step updates all agents at once (numpy).
+Where tau(t) < dt (a time-varying delay touching 0, e.g. Fig. 4.14's 0.05 + 0.05 cos t) the delayed
+point falls inside the step being computed; it is then extrapolated from the last completed step's
+cubic, over at most one step. One step updates all agents at once (numpy).
 """
 
 from __future__ import annotations
@@ -93,28 +94,39 @@ class _History:
     def d(self) -> np.ndarray:
         return self.hd[:, 1]
 
+    #: index of the last grid point whose state *and* derivative are stored
+    complete = -1
+
     def at(self, theta: float) -> np.ndarray:
-        """All agents at one time theta <= the last completed grid point."""
+        """All agents at one time theta: interpolated on stored steps, and extrapolated by the
+        last step's Hermite cubic (over at most one step) where tau(t) < dt puts theta beyond it."""
         if theta <= 0.0:
             return self.hd[0, 0]
         u = theta / self.dt
         k = int(u)
         s = u - k
-        if s < 1e-12:
+        if k + 1 > self.complete:  # beyond the stored steps
+            if self.complete == 0:
+                return self.hd[0, 0] + theta * self.hd[0, 1]
+            k = self.complete - 1
+            s = u - k
+        elif s < 1e-12:
             return self.hd[k, 0]
         return (_hermite_weights(s, self.dt) @ self._pairs[2 * k:2 * k + 4]).reshape(self.shape)
 
     def at_each(self, theta: np.ndarray, agents: np.ndarray) -> np.ndarray:
-        """Agent ``agents[e]`` at time ``theta[e]`` for every e (vectorised)."""
+        """Agent ``agents[e]`` at time ``theta[e]`` for every e (vectorised, extrapolating like ``at``)."""
         theta = np.maximum(theta, 0.0)
         u = theta / self.dt
-        k = np.floor(u).astype(int)
+        k = np.minimum(np.floor(u).astype(int), max(self.complete - 1, 0))
         s = (u - k)[:, None]
         k1 = np.minimum(k + 1, self.hd.shape[0] - 1)
         h, d = self.hd[:, 0], self.hd[:, 1]
         s2, s3 = s * s, s * s * s
         out = ((2 * s3 - 3 * s2 + 1) * h[k, agents] + ((s3 - 2 * s2 + s) * self.dt) * d[k, agents]
                + (-2 * s3 + 3 * s2) * h[k1, agents] + ((s3 - s2) * self.dt) * d[k1, agents])
+        if self.complete == 0:
+            out = h[0, agents] + theta[:, None] * d[0, agents]
         return np.where(theta[:, None] <= 0.0, h[0, agents], out)
 
 
@@ -129,8 +141,8 @@ def simulate(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.nd
     steps = int(round(duration / dt))
     if abs(steps * dt - duration) > 1e-9 * duration:
         raise SimulationError(f"duration {duration} is not a whole number of steps dt = {dt}")
-    if delay.tau_max > 0 and delay.tau_min < dt * (1 - 1e-9):
-        raise SimulationError(f"the smallest delay {delay.tau_min:g} s is below dt = {dt:g} s; lower dt")
+    if delay.tau_min < 0:
+        raise SimulationError(f"delays must be >= 0, got a minimum of {delay.tau_min:g} s")
     m = b.shape[1]
     offsets = np.zeros((n_agents, m)) if law.offsets is None else np.asarray(law.offsets, float)
     f0t, f1t, gt, bt = law.F0.T, law.F1.T, law.G.T, b.T
@@ -184,13 +196,16 @@ def simulate(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.nd
     x = hist.hd[0, 0]
     for k in range(steps):
         t = k * dt
+        hist.complete = k - 1
         k1 = record(k, t, x)
         hist.hd[k, 1] = k1
+        hist.complete = k
         k2 = deriv(t + half, x + half * k1)
         k3 = deriv(t + half, x + half * k2)
         k4 = deriv(t + dt, x + dt * k3)
         x = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         hist.hd[k + 1, 0] = x
+    hist.complete = steps - 1
     hist.hd[steps, 1] = record(steps, steps * dt, x)
     return Trajectory(t=np.arange(steps + 1) * dt, x=hist.h.copy(), u=us, z=zs, tau=taus,
                       links=tuple(map(tuple, links.tolist())))

@@ -43,7 +43,8 @@ def test_thesis_scenario():
     (with_("n = 5", "n = 1"), "graph.n"),
     (with_("n = 5", 'n = "five"'), "graph.n"),
     (with_('topology = "ring"', 'topology = "rnig"'), "graph.topology"),
-    (with_('method = "lqr_two_step"', 'method = "delay_independent"'), "design.method"),
+    (with_('method = "lqr_two_step"', 'method = "lqr_three_step"'), "design.method"),
+    (with_('method = "lqr_two_step"', 'method = "delay_independent"'), "design.Q1"),  # keys of another method
     (with_('n_parts = [1, 2]', 'n_parts = [0]'), "analysis.n_parts"),
     (with_('"exact"]', '"exakt"]'), "analysis.methods"),
     ("name = 'x'\n[agent\n", "not valid TOML"),

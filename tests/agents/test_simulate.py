@@ -6,6 +6,7 @@ import pytest
 
 from agents import simulate as sim
 from agents.cli import main
+from agents.designs import load_design
 from agents.recording import read_run
 from agents.scenario import ScenarioError, load, parse
 
@@ -32,8 +33,8 @@ def test_outputs_and_summary_keys(short_run):
 
 def test_mcap_holds_the_reference_trajectory(short_run):
     scenario = load(CONFIG)
-    gains = sim.gains_from_design_file(short_run / "design.json", scenario)
-    traj = sim.run(scenario, gains, duration=2.0)
+    design = load_design(short_run / "design.json", scenario)
+    traj = sim.run(scenario, design, duration=2.0)
     rec = read_run(short_run / "trajectory.mcap")
     assert rec.metadata["kind"] == "simulated" and rec.metadata["layout_version"] == "1"
     assert json.loads(rec.metadata["agents"]) == [0, 1, 2, 3, 4]
@@ -50,20 +51,20 @@ def test_mcap_holds_the_reference_trajectory(short_run):
 
 def test_design_file_and_on_the_fly_design_agree(short_run):
     scenario = load(CONFIG)
-    from_file = sim.gains_from_design_file(short_run / "design.json", scenario)
-    fresh = sim.design_gains(scenario)
-    np.testing.assert_allclose(from_file.K, fresh.K)
-    np.testing.assert_allclose(from_file.Phi, fresh.Phi)
+    from_file = load_design(short_run / "design.json", scenario).law()
+    fresh = sim.design_on_the_fly(scenario, lambda _m: None).law()
+    np.testing.assert_allclose(from_file.F0, fresh.F0)
+    np.testing.assert_allclose(from_file.G, fresh.G)
 
 
 def test_sweep_reproduces_the_shape_of_fig_3_22(tmp_path):
     scenario = load(CONFIG)
-    gains = sim.design_gains(scenario)
-    curve = sim.sweep(scenario, gains, sim.parse_sweep("0:0.2:0.02"), lambda _m: None)
+    design = sim.design_on_the_fly(scenario, lambda _m: None)
+    curve = sim.sweep(scenario, design, sim.parse_sweep("0:0.2:0.02"), lambda _m: None)
     # relative information pays off at small delays and stops paying off below the exact margin
     assert curve["rows"][0]["cost"] < curve["cost_without_relative"]
     assert curve["crossover_tau"] is not None
-    assert 0 < curve["crossover_tau"] < gains.exact_margin
+    assert 0 < curve["crossover_tau"] < design.exact_margin
     assert 0.08 < curve["crossover_tau"] < 0.14  # the thesis reads "about 0.11 s"
 
 
@@ -71,8 +72,7 @@ def test_per_link_uniform_delay_scenario(tmp_path):
     text = CONFIG.read_text().replace('kind = "fixed"', 'kind = "uniform"').replace(
         "tau = 0.14", "low = 0.05\nhigh = 0.15\nhold = 0.05\nseed = 4").replace("per_link = false", "per_link = true")
     scenario = parse(text)
-    gains = sim.design_gains(scenario)
-    traj = sim.run(scenario, gains, duration=1.0)
+    traj = sim.run(scenario, sim.design_on_the_fly(scenario, lambda _m: None), duration=1.0)
     assert traj.tau.shape == (1001, 10)  # one column per directed link of the ring
     assert traj.tau.min() >= 0.05 and traj.tau.max() <= 0.15
     assert not np.allclose(traj.tau[:, 0], traj.tau[:, 1])
@@ -89,3 +89,35 @@ def test_delay_section_rejections():
             "tau = 0.14", 'file = "../../etc/passwd"'))
     with pytest.raises(ScenarioError, match="sweep"):
         sim.parse_sweep("0:0.3")
+
+
+def test_chapter4_laws_converge_and_cost_about_the_plain_lqr(tmp_path):
+    # ERRATA.md: only the ratios of the printed costs mean something: about 1.04 (Thm 4.3.2) and
+    # 1.03 (Thm 4.3.3) against the plain LQR (4.102). Our initial conditions differ from the
+    # thesis's (not printed), so the check is the shape: converged, a little above the plain LQR.
+    for name in ("ch4_ring5_fixed", "ch4_ring5_varying"):
+        out = tmp_path / name
+        assert main(["simulate", str(ROOT / "configs" / f"{name}.toml"), "-o", str(out), "--no-figures",
+                     "--duration", "8", "-q"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        ratio = s["cost"] / s["baseline_without_relative"]["cost"]
+        assert s["converged"] and 1.0 < ratio < 1.1, (name, ratio)
+
+
+def test_chapter5_case_b_reaches_the_square_not_its_mirror(tmp_path):
+    text = (ROOT / "configs" / "ch5_square4_caseB.toml").read_text().replace(
+        "max_evaluations = 3000", "max_evaluations = 200")
+    cfg = tmp_path / "caseB.toml"
+    cfg.write_text(text)
+    out = tmp_path / "run"
+    assert main(["simulate", str(cfg), "-o", str(out), "--no-figures", "-q"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    square = np.array([[3, 3], [-3, 3], [-3, -3], [3, -3]], float)
+    final = np.array(s["final_formation"])
+    assert s["converged"]
+    assert np.max(np.abs(final - square)) < 0.1
+    assert np.max(np.abs(final + square)) > 5  # the mirrored formation of the printed "- d_i"
+    design = json.loads((out / "design.json").read_text())
+    assert s["tau"] == design["tau"]  # the designed artificial delay is the one applied
+    lo, hi = design["stable_tau_interval"]
+    assert lo <= design["tau"] <= hi

@@ -101,10 +101,22 @@ def test_time_varying_delay_uses_the_schedule():
     assert np.all(np.isfinite(traj.x))
 
 
+def test_delay_below_the_step_is_extrapolated_accurately():
+    # x' = -x(t - tau) with tau = dt / 2: close to x' = -x, whose root is -1; the exact rightmost
+    # root s of s = -e^{-s tau} is about -(1 + tau), so x(2) ~ e^{-2 (1 + tau)}.
+    dt, tau = 1e-3, 5e-4
+    traj = simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
+                    2.0, dt, DelayInput.fixed(tau))
+    from designer.delay_margin import characteristic_roots
+
+    s = characteristic_roots(np.zeros((1, 1)), -np.ones((1, 1)), tau, count=1)[0].real
+    assert traj.x[-1, 0, 0] == pytest.approx(np.exp(2 * s), rel=2e-3)
+
+
 def test_rejections():
-    with pytest.raises(SimulationError, match="below dt"):
+    with pytest.raises(SimulationError, match=">= 0"):
         simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
-                 1.0, 0.01, DelayInput.fixed(0.005))
+                 1.0, 0.01, DelayInput(-0.1, 0.1, shared=lambda t: 0.0))
     with pytest.raises(SimulationError, match="whole number"):
         simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
                  1.0005, 0.001 * 1.3, DelayInput.fixed(0.5))
