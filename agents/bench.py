@@ -7,15 +7,16 @@ import json
 import os
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from agents.scenario import MODELS
 from designer import graphs
 from designer.delay_bounds import NetworkDelayTest, exact_margin, lmi_delay_bound
 from designer.design import Chapter3Spec, design_chapter3
 from designer.modal import ModalSystem
+from designer.models import MODELS
 
 THESIS_METHODS = (("implicit", 1), ("discretized", 1), ("discretized", 2), ("descriptor", 1))
 
@@ -106,14 +107,103 @@ def bench_scaling(quick: bool, say) -> list[dict]:
     return rows
 
 
+def _chapter5_spec(case: str, evals: int):
+    from designer.chapter5 import OutputPlant
+    from designer.output_feedback_design import Chapter5Spec
+
+    a, b = MODELS["double_integrator_2d_xv"]()
+    c = np.eye(4)[[0, 2]]
+    targets = np.zeros((4, 4))
+    targets[:, [0, 2]] = [[3, 3], [-3, 3], [-3, -3], [3, -3]]
+    lap = graphs.laplacian("ring", 4)
+    if case == "A":
+        return Chapter5Spec(OutputPlant(a, b, c), lap, targets, 0.1, "A",
+                            {"k1": (10, 20), "k2": (10, 20), "tau": (0.1, 0.5)}, alpha=1.0,
+                            max_evaluations=evals, topology="ring")
+    return Chapter5Spec(OutputPlant(a, b, c), lap, targets, 0.1, "B",
+                        {"k1": (1, 15), "k2": (1, 15), "tau": (0.1, 0.3), "alpha": (0.5, 1.5)},
+                        weights=(0.1, 0.1, 1.0), max_evaluations=evals, topology="ring")
+
+
+def bench_chapter5(quick: bool, say) -> dict:
+    """Prop. 5.3.1 check time; best objective against evaluations; certified vs exact decay rate."""
+    from designer import chapter5 as c5
+    from designer.output_feedback_design import design_chapter5
+
+    spec = _chapter5_spec("B", 1)
+    eig = c5.modal_eigenvalues(graphs.spectrum(spec.laplacian, "ring").values, spec.beta)
+    check = c5.Proposition531(spec.plant, eig, 1)
+    check(7.9936, 4.8889, 0.2914, 0.7915)  # compile
+    rng = np.random.default_rng(0)
+    points = [(rng.uniform(1, 15), rng.uniform(1, 15), rng.uniform(0.1, 0.3), rng.uniform(0.5, 1.5))
+              for _ in range(40)]
+    times, feasible_times = [], []
+    for p in points + [(7.9936, 4.8889, 0.2914, 0.7915)] * 10:
+        t0 = time.perf_counter()
+        verdict, _ = check(*p)
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        if verdict.value == "feasible":
+            feasible_times.append(dt)
+    per_check = {"mean_ms": 1e3 * float(np.mean(times)), "median_ms": 1e3 * float(np.median(times)),
+                 "feasible_mean_ms": 1e3 * float(np.mean(feasible_times)) if feasible_times else None,
+                 "modes": len(set(eig))}
+    say(f"  Prop. 5.3.1 check (n_p = 1, {per_check['modes']} modes): mean {per_check['mean_ms']:.1f} ms, "
+        f"median {per_check['median_ms']:.1f} ms, certified points {per_check['feasible_mean_ms']:.1f} ms")
+    cases = {}
+    for case, budget in (("A", 300 if quick else 1000), ("B", 600 if quick else 3000)):
+        t0 = time.perf_counter()
+        doc = design_chapter5(_chapter5_spec(case, budget))
+        seconds = time.perf_counter() - t0
+        best, curve = float("inf"), []
+        for i, e in enumerate(doc["evaluation_log"], start=1):
+            best = min(best, e["objective"])
+            if i in (25, 50, 100, 200, 300, 600, 1000, 2000, 3000) or i == len(doc["evaluation_log"]):
+                curve.append({"evaluations": i, "best_objective": best})
+        cases[case] = {"seconds": seconds, "k1": doc["k1"], "k2": doc["k2"], "tau": doc["tau"],
+                       "alpha": doc["alpha"], "objective": doc["objective"],
+                       "alpha_certified": doc["alpha_certified"], "alpha_certified_max": doc["alpha_certified_max"],
+                       "alpha_exact": doc["alpha_exact"], "best_vs_evaluations": curve}
+        say(f"  case {case}: {budget} evaluations in {seconds:.1f} s -> k1 {doc['k1']:.4f}, k2 {doc['k2']:.4f}, "
+            f"tau {doc['tau']:.4f}, alpha {doc['alpha']:.4f}, objective {doc['objective']:.5f}; alpha certified "
+            f"{doc['alpha_certified']:.4f} (max {doc['alpha_certified_max']:.4f}) vs exact {doc['alpha_exact']:.4f}")
+        say("    best objective after " + ", ".join(f"{c['evaluations']}: {c['best_objective']:.4f}" for c in curve))
+    return {"per_check": per_check, "cases": cases}
+
+
+def bench_simulator(quick: bool, say) -> list[dict]:
+    """Simulated seconds per wall second of the reference simulator, ring of N, dt = 1 ms."""
+    from designer.simulate import DelayInput, LinearDelayLaw, simulate
+
+    spec = _thesis_spec(5)
+    d = design_chapter3(replace(spec, analysis_methods=()))
+    law = LinearDelayLaw(F0=d.K, F1=np.zeros_like(d.K), G=d.Phi @ d.K)
+    rows = []
+    for n in (5, 50, 500):
+        lap = graphs.laplacian("ring", n)
+        x0 = np.zeros((n, 4))
+        x0[:, :2] = np.random.default_rng(1).uniform(-5, 5, (n, 2))
+        duration = 10.0 if n <= 50 else (1.0 if quick else 2.0)
+        t0 = time.perf_counter()
+        simulate(spec.A, spec.B, law, lap, x0, duration, 1e-3, DelayInput.fixed(0.14))
+        wall = time.perf_counter() - t0
+        rows.append({"n": n, "simulated_s": duration, "wall_s": wall, "sim_s_per_wall_s": duration / wall})
+        say(f"  N = {n:4d}: {duration:g} s simulated in {wall:.2f} s -> {duration / wall:.1f} sim-s per wall-s")
+    return rows
+
+
 def bench_designer(quick: bool, say) -> dict:
     say(f"machine: {_machine()}")
     say("modal vs network-level formulation (thesis example, ring of 5):")
     comparison = bench_modal_vs_network(quick, say)
     say("design + all bounds for a ring of N agents (vertex variant):")
     scaling = bench_scaling(quick, say)
+    say("chapter 5 (ring of 4, beta = 0.1):")
+    chapter5 = bench_chapter5(quick, say)
+    say("reference simulator (thesis law, tau = 0.14 s, dt = 1 ms):")
+    simulator = bench_simulator(quick, say)
     return {"suite": "designer", "quick": quick, "machine": _machine(), "modal_vs_network": comparison,
-            "scaling": scaling}
+            "scaling": scaling, "chapter5": chapter5, "simulator": simulator}
 
 
 def main(args: argparse.Namespace) -> int:

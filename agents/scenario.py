@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from designer import graphs
+from designer.models import MODEL_POSITIONS, MODELS
 from designer.design import DELAY_METHODS, Chapter3Spec
 from designer.lqr import controllable
 
@@ -36,27 +37,6 @@ class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names the field and the fix."""
 
 
-def _double_integrator_2d() -> tuple[np.ndarray, np.ndarray]:
-    """(3.120): state [x, y, vx, vy], input [ax, ay]."""
-    a = np.zeros((4, 4))
-    a[0, 2] = a[1, 3] = 1.0
-    b = np.zeros((4, 2))
-    b[2, 0] = b[3, 1] = 1.0
-    return a, b
-
-
-def _double_integrator_2d_xv() -> tuple[np.ndarray, np.ndarray]:
-    """(5.3): state [x, vx, y, vy], input [ax, ay]."""
-    a = np.zeros((4, 4))
-    a[0, 1] = a[2, 3] = 1.0
-    b = np.zeros((4, 2))
-    b[1, 0] = b[3, 1] = 1.0
-    return a, b
-
-
-MODELS = {"double_integrator_2d": _double_integrator_2d, "double_integrator_2d_xv": _double_integrator_2d_xv}
-#: the preset's position states, and its position output C (for chapter 5)
-MODEL_POSITIONS = {"double_integrator_2d": (0, 1), "double_integrator_2d_xv": (0, 2)}
 
 
 @dataclass(frozen=True)

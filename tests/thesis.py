@@ -6,15 +6,7 @@ import numpy as np
 
 from designer import graphs
 from designer.design import Chapter3Spec
-
-
-def double_integrator_2d() -> tuple[np.ndarray, np.ndarray]:
-    """(3.120): state [x, y, vx, vy]."""
-    a = np.zeros((4, 4))
-    a[0, 2] = a[1, 3] = 1.0
-    b = np.zeros((4, 2))
-    b[2, 0] = b[3, 1] = 1.0
-    return a, b
+from designer.models import double_integrator_2d  # noqa: F401  (re-exported for the tests)
 
 
 def thesis_spec(**overrides) -> Chapter3Spec:
