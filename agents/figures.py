@@ -13,8 +13,10 @@ import numpy as np  # noqa: E402
 from designer.simulate import Trajectory  # noqa: E402
 
 
-def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, title: str) -> list[Path]:
-    """x-y paths (Fig. 3.2), positions against time (Fig. 3.3), control effort per axis (Figs 3.4-3.5)."""
+def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, title: str,
+                       targets: np.ndarray | None = None) -> list[Path]:
+    """x-y paths (Fig. 3.2), positions against time (Fig. 3.3), control effort per axis (Figs 3.4-3.5),
+    and with formation ``targets`` (N x 2 positions) the formation reached (Figs 5.3, 5.11)."""
     out = []
     n_agents = traj.x.shape[1]
     if len(positions) >= 2:
@@ -27,6 +29,20 @@ def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, tit
         ax.axis("equal")
         ax.legend(fontsize="small")
         out.append(_save(fig, outdir / "paths.png"))
+    if targets is not None and len(positions) >= 2:
+        fig, ax = plt.subplots(figsize=(6, 6))
+        final = traj.x[-1][:, positions[:2]]
+        ring = np.vstack([targets, targets[:1]])
+        ax.plot(ring[:, 0], ring[:, 1], "k:", label="desired formation")
+        ax.plot(targets[:, 0], targets[:, 1], "kx", markersize=10)
+        for i in range(n_agents):
+            p = traj.x[:, i, positions[:2]]
+            ax.plot(p[:, 0], p[:, 1], alpha=0.5)
+            ax.plot(final[i, 0], final[i, 1], "o", color=ax.lines[-1].get_color(), label=f"agent {i} at t = {traj.t[-1]:g} s")
+        ax.set(xlabel="x", ylabel="y", title=f"{title}: formation")
+        ax.axis("equal")
+        ax.legend(fontsize="small")
+        out.append(_save(fig, outdir / "formation.png"))
     fig, axes = plt.subplots(len(positions), 1, figsize=(8, 2.5 * len(positions)), sharex=True, squeeze=False)
     for row, idx in enumerate(positions):
         for i in range(n_agents):

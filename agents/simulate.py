@@ -180,5 +180,7 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
     if figures:
         from agents import figures as fig
 
-        fig.trajectory_figures(traj, list(scenario.agent.positions), outdir, scenario.name)
+        pos = list(scenario.agent.positions)
+        targets = None if design.targets is None else design.targets[:, pos[:2]]
+        fig.trajectory_figures(traj, pos, outdir, scenario.name, targets)
     return summary

@@ -36,3 +36,37 @@ def test_bad_config_is_one_line_exit_2(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "graph.n" in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "d.json").exists()
+
+
+def test_chapter4_infeasible_design_exits_2_naming_the_mode(tmp_path):
+    out = tmp_path / "d.json"
+    proc = subprocess.run([sys.executable, "-m", "agents.cli", "design", str(ROOT / "configs" / "ch4_ring5_fixed_h2.toml"),
+                           "-o", str(out), "-q"], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "lambda = 3.618" in lines[0] and "lower H" in lines[0]
+    assert not out.exists()
+
+
+def test_chapter4_design_document(tmp_path):
+    out = tmp_path / "d.json"
+    assert main(["design", str(ROOT / "configs" / "ch4_ring5_varying.toml"), "-o", str(out), "-q"]) == 0
+    doc = json.loads(out.read_text())
+    for key in ("K", "H", "cost_bound", "delay_bounds", "tau_max"):
+        assert key in doc
+    assert doc["delay_bounds"]["exact"] > doc["tau_max"]
+
+
+def test_chapter5_design_document_and_progress(tmp_path, capsys):
+    cfg = tmp_path / "a.toml"
+    cfg.write_text((ROOT / "configs" / "ch5_square4_caseA.toml").read_text().replace(
+        "max_evaluations = 300", "max_evaluations = 60"))
+    out = tmp_path / "d.json"
+    assert main(["design", str(cfg), "-o", str(out), "-v"]) == 0
+    doc = json.loads(out.read_text())
+    for key in ("k1", "k2", "tau", "beta", "alpha_certified", "alpha_exact", "stable_tau_interval", "offsets",
+                "objective", "evaluations", "timings"):
+        assert key in doc, key
+    assert doc["evaluations"] == 60 and len(doc["evaluation_log"]) == 60
+    err = capsys.readouterr().err
+    assert "60/60 best" in err  # the progress bar with the best objective so far

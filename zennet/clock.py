@@ -1,0 +1,50 @@
+"""Clocks: CLOCK_MONOTONIC on one machine, and an NTP-style offset estimate across machines.
+
+The run clock is seconds since the start barrier t0 on CLOCK_MONOTONIC (``time.monotonic``), which
+never jumps. Across machines each agent estimates the offset of the launcher's clock from its own
+by request/reply exchanges (sent at t1 on its clock, stamped t2 by the server, received at t3):
+
+    offset = t2 - (t1 + t3) / 2,   error <= (t3 - t1) / 2,
+
+taking the exchange with the smallest round trip (the least queueing), as NTP does.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+
+def monotonic() -> float:
+    return time.monotonic()
+
+
+@dataclass(frozen=True)
+class RunClock:
+    """Run time = monotonic time - t0 + offset (offset: the estimate of the reference clock)."""
+
+    t0: float
+    offset: float = 0.0
+
+    def now(self) -> float:
+        return monotonic() + self.offset - self.t0
+
+    def to_local(self, run_time: float) -> float:
+        """The local monotonic time at which the run clock reads ``run_time``."""
+        return run_time + self.t0 - self.offset
+
+
+@dataclass(frozen=True)
+class OffsetEstimate:
+    offset: float  # reference clock minus local clock, seconds
+    error_bound: float  # half the best round trip
+    exchanges: int
+
+
+def estimate_offset(exchanges: list[tuple[float, float, float]]) -> OffsetEstimate:
+    """From (t1 local send, t2 reference stamp, t3 local receive) triples, NTP's min-RTT choice."""
+    valid = [(t1, t2, t3) for t1, t2, t3 in exchanges if t3 >= t1]
+    if not valid:
+        raise ValueError("no usable clock exchange (every reply came back before its request)")
+    t1, t2, t3 = min(valid, key=lambda e: e[2] - e[0])
+    return OffsetEstimate(t2 - 0.5 * (t1 + t3), 0.5 * (t3 - t1), len(valid))

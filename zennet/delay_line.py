@@ -1,0 +1,110 @@
+"""Receiver-side delay line of one link j -> i: samples by sample time, read at t - tau(t).
+
+``value_at(t)`` returns the neighbour's output at the delayed time theta = t - tau(t): the latest
+sample with sample time <= theta ("hold"), or the linear interpolation between it and the next
+one when that has arrived ("linear"). The age actually used is reported with it, so the applied
+delay error |age - tau| can be measured. The design compensates the real network latency: a sample
+is only ever used once its scheduled time has come, never earlier than its target delay.
+
+Events, all counted in :attr:`DelayLine.counters`:
+- ``late``: a sample arrived after the time it was due (latency > target delay); until it came,
+  an older sample was used;
+- ``lost``: dropped by the injected, seeded ``loss`` probability;
+- ``out_of_order``: a sequence number or sample time that does not increase (duplicates, rollbacks);
+- ``stale``: reads while the neighbour has been silent for longer than ``stale_after``; the
+  policy holds the last value or drops the link (value None).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from zennet.codec import Sample
+
+POLICIES = ("hold", "drop")
+
+
+@dataclass(frozen=True)
+class Used:
+    value: tuple[float, ...] | None  # None: nothing usable (no sample yet, or a dropped stale link)
+    sample: Sample | None  # the sample used (for "linear": the earlier of the two)
+    age: float | None  # t - (sample time actually used)
+    target: float  # tau(t)
+    stale: bool
+
+
+@dataclass
+class DelayLine:
+    delay: Callable[[float], float]
+    interpolate: bool = False
+    stale_after: float = 0.05
+    stale_policy: str = "hold"
+    capacity: int = 4096
+    loss: float = 0.0
+    seed: int = 0
+    counters: dict = field(default_factory=lambda: {"received": 0, "late": 0, "lost": 0,
+                                                     "out_of_order": 0, "stale": 0})
+
+    def __post_init__(self) -> None:
+        if self.stale_policy not in POLICIES:
+            raise ValueError(f"stale_policy must be one of {', '.join(POLICIES)}")
+        if not 0 <= self.loss < 1:
+            raise ValueError("loss must be a probability in [0, 1)")
+        self._rng = np.random.default_rng(self.seed)
+        self._times: deque[float] = deque()
+        self._samples: deque[Sample] = deque()
+        self._last_seq = -1
+        self._last_recv: float | None = None
+
+    def push(self, sample: Sample, recv_time: float) -> bool:
+        """Store an arrived sample (False when dropped: injected loss or out of order)."""
+        if self.loss and self._rng.random() < self.loss:
+            self.counters["lost"] += 1
+            return False
+        if sample.seq <= self._last_seq or (self._times and sample.t <= self._times[-1]):
+            self.counters["out_of_order"] += 1
+            return False
+        self._last_seq = sample.seq
+        self._last_recv = recv_time
+        self.counters["received"] += 1
+        if recv_time - sample.t > self.delay(recv_time):
+            self.counters["late"] += 1
+        self._times.append(sample.t)
+        self._samples.append(sample)
+        while len(self._samples) > self.capacity:
+            self._times.popleft()
+            self._samples.popleft()
+        return True
+
+    def value_at(self, t: float) -> Used:
+        tau = float(self.delay(t))
+        stale = self._last_recv is None or t - self._last_recv > self.stale_after
+        if stale and self._last_recv is not None:
+            self.counters["stale"] += 1
+            if self.stale_policy == "drop":
+                return Used(None, None, None, tau, True)
+        theta = t - tau
+        k = bisect.bisect_right(self._times, theta) - 1
+        if k < 0:
+            return Used(None, None, None, tau, stale)
+        # theta never decreases (|dtau/dt| < 1): samples before k are not needed again
+        for _ in range(k - 1):
+            self._times.popleft()
+            self._samples.popleft()
+        k = min(k, 1)
+        s = self._samples[k]
+        if self.interpolate and k + 1 < len(self._samples):
+            nxt = self._samples[k + 1]
+            w = (theta - s.t) / (nxt.t - s.t)
+            value = tuple(a + w * (b - a) for a, b in zip(s.y, nxt.y))
+            return Used(value, s, tau, tau, stale)
+        return Used(s.y, s, t - s.t, tau, stale)
+
+    @property
+    def last_receive_time(self) -> float | None:
+        return self._last_recv

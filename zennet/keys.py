@@ -1,0 +1,43 @@
+"""The key space of a run: ``zennet/<run_id>/...``. Agents subscribe to their neighbours only."""
+
+from __future__ import annotations
+
+PREFIX = "zennet"
+
+
+def _check(run_id: str) -> str:
+    if not run_id or any(c in run_id for c in "/*$?#"):
+        raise ValueError(f"run id {run_id!r} must be non-empty and free of '/', '*', '$', '?', '#'")
+    return run_id
+
+
+def output(run_id: str, agent: int) -> str:
+    """Output samples y_i of agent i."""
+    return f"{PREFIX}/{_check(run_id)}/agent/{agent}/y"
+
+
+def all_outputs(run_id: str) -> str:
+    return f"{PREFIX}/{_check(run_id)}/agent/*/y"
+
+
+def alive(run_id: str, agent: int) -> str:
+    """Liveliness token of agent i (start-up barrier, crash detection)."""
+    return f"{PREFIX}/{_check(run_id)}/alive/{agent}"
+
+
+def all_alive(run_id: str) -> str:
+    return f"{PREFIX}/{_check(run_id)}/alive/*"
+
+
+def start(run_id: str) -> str:
+    """The launcher's start message (t0 on the run clock)."""
+    return f"{PREFIX}/{_check(run_id)}/start"
+
+
+def clock(run_id: str) -> str:
+    """The reference clock's queryable (offset estimates across machines)."""
+    return f"{PREFIX}/{_check(run_id)}/clock"
+
+
+def run_prefix(run_id: str) -> str:
+    return f"{PREFIX}/{_check(run_id)}/**"
