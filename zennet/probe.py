@@ -1,0 +1,185 @@
+"""A transport probe: one process that publishes samples at a rate and reads its neighbours through
+delay lines, as an agent will, recording latency and the applied delay error. Tests and
+``zennet bench network`` start several of them on loopback.
+
+    python -m zennet.probe --run R --id 0 --port P --seed-port S --neighbours 1,2 \\
+        --rate 200 --duration 3 --t0 T0 --tau 0.1 --out probe-0.json
+
+``--t0`` is the start on CLOCK_MONOTONIC, shared by every process on one machine. The JSON written
+at exit (also after SIGTERM) holds per-link counters, the decode drops by cause, latency and
+delay-error samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+from zennet import codec, keys
+from zennet.clock import RunClock
+from zennet.delay_line import DelayLine
+from zennet.delay_models import FixedDelay, SinusoidDelay
+from zennet.session import install_signal_handlers, loopback, open_session
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m zennet.probe")
+    p.add_argument("--run", required=True)
+    p.add_argument("--id", type=int, required=True)
+    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--seed-port", type=int, required=True)
+    p.add_argument("--neighbours", default="")
+    p.add_argument("--rate", type=float, default=200.0)
+    p.add_argument("--duration", type=float, default=3.0)
+    p.add_argument("--t0", type=float, required=True, help="start time on CLOCK_MONOTONIC")
+    p.add_argument("--tau", type=float, default=0.1)
+    p.add_argument("--jitter", type=float, default=0.0, help="sinusoidal delay amplitude (s), omega 1")
+    p.add_argument("--interpolate", action="store_true")
+    p.add_argument("--out", required=True)
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    install_signal_handlers()
+    neighbours = [int(x) for x in args.neighbours.split(",") if x.strip()]
+    delay = SinusoidDelay(args.tau, args.jitter, 1.0) if args.jitter > 0 else FixedDelay(args.tau)
+    period = 1.0 / args.rate
+    clock = RunClock(t0=args.t0)
+    lines = {j: DelayLine(delay, interpolate=args.interpolate, stale_after=10 * period) for j in neighbours}
+    drops: dict[str, int] = {}
+    latency: dict[int, list[float]] = {j: [] for j in neighbours}
+    seqs: dict[int, list[int]] = {j: [] for j in neighbours}
+    lock = threading.Lock()
+    first: int | None = None
+    stats = {"id": args.id, "published": 0, "ticks": 0, "late_ticks": 0, "errors_ms": [], "unusable": 0}
+
+    def on_sample(sample) -> None:
+        now = clock.now()
+        try:
+            s = codec.decode(sample.payload.to_bytes(), run=args.run)
+        except codec.CodecError as exc:
+            with lock:
+                drops[exc.kind] = drops.get(exc.kind, 0) + 1
+            return
+        line = lines.get(s.sender)
+        if line is None or str(sample.key_expr) != keys.output(args.run, s.sender):
+            with lock:
+                drops["wrong_key"] = drops.get("wrong_key", 0) + 1
+            return
+        with lock:
+            if line.push(s, now):
+                latency[s.sender].append(now - s.sent)
+                seqs[s.sender].append(s.seq)
+
+    try:
+        with open_session(loopback(args.port, args.seed_port)) as session:
+            subs = [session.declare_subscriber(keys.output(args.run, j), on_sample) for j in neighbours]
+            token = session.liveliness().declare_token(keys.alive(args.run, args.id))
+            pub = session.declare_publisher(keys.output(args.run, args.id),
+                                            congestion_control=_block(), reliability=_reliable())
+            try:
+                steps = int(round(args.duration * args.rate))
+                # a late joiner starts at the next tick, never replays the ticks it missed
+                first = max(0, int(math.floor(clock.now() / period)) + 1)
+                for k in range(first, steps + 1):
+                    t_k = k * period
+                    wait = clock.to_local(t_k) - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)
+                    elif wait < -period:
+                        stats["late_ticks"] += 1
+                    now = clock.now()
+                    pub.put(codec.encode(codec.Sample(args.run, args.id, k, t_k, k, (math.sin(t_k), t_k), now)))
+                    stats["published"] += 1
+                    stats["ticks"] += 1
+                    with lock:
+                        for line in lines.values():
+                            used = line.value_at(t_k)
+                            if used.sample is None:
+                                stats["unusable"] += 1
+                            elif t_k > args.tau + 0.05:  # after the start-up transient
+                                stats["errors_ms"].append(1e3 * abs(used.age - used.target))
+            finally:
+                for s in subs:
+                    s.undeclare()
+                pub.undeclare()
+                token.undeclare()
+    finally:
+        with lock:
+            report = {**stats, "drops": drops, "first_tick": first,
+                      "links": {str(j): {**lines[j].counters, "latency_s": latency[j], "seqs": seqs[j],
+                                         "gaps": _gaps(seqs[j])} for j in neighbours}}
+        Path(args.out).write_text(json.dumps(report))
+    return 0
+
+
+def _gaps(seq: list[int]) -> int:
+    """Sequence numbers missing between the first and the last one received."""
+    return 0 if not seq else (seq[-1] - seq[0] + 1) - len(seq)
+
+
+def _block():
+    import zenoh
+
+    return zenoh.CongestionControl.BLOCK
+
+
+def _reliable():
+    import zenoh
+
+    return zenoh.Reliability.RELIABLE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 200.0, duration: float = 3.0,
+               tau: float = 0.1, jitter: float = 0.0, interpolate: bool = True, start_delay: float = 2.0,
+               run_id: str = "probe", kill: dict[int, float] | None = None, join: dict[int, float] | None = None,
+               timeout: float = 60.0) -> dict[int, dict]:
+    """Start one probe process per key of ``neighbours`` on loopback and collect their reports.
+
+    ``kill`` maps a probe id to the run time at which it is sent SIGKILL (its report is then absent);
+    ``join`` maps a probe id to the run time at which it is started (a late joiner).
+    """
+    import signal as _signal
+    import subprocess
+
+    from zennet.session import free_port
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    ports = {i: free_port() for i in neighbours}
+    seed = ports[min(ports)]
+    t0 = time.monotonic() + start_delay + 0.15 * len(neighbours)
+    procs = {}
+    for i, nb in sorted(neighbours.items(), key=lambda kv: (join or {}).get(kv[0], -1.0)):
+        if join and i in join:
+            time.sleep(max(0.0, t0 + join[i] - time.monotonic()))
+        cmd = [sys.executable, "-m", "zennet.probe", "--run", run_id, "--id", str(i), "--port", str(ports[i]),
+               "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
+               "--duration", str(duration), "--t0", repr(t0), "--tau", str(tau), "--jitter", str(jitter),
+               "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else [])
+        procs[i] = subprocess.Popen(cmd)
+    for i, at in (kill or {}).items():
+        time.sleep(max(0.0, t0 + at - time.monotonic()))
+        procs[i].send_signal(_signal.SIGKILL)
+    deadline = time.monotonic() + timeout + start_delay + duration
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(1.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    out = {}
+    for i in neighbours:
+        f = workdir / f"probe-{i}.json"
+        if f.exists():
+            out[i] = json.loads(f.read_text())
+    return out

@@ -1,0 +1,89 @@
+"""Zenoh sessions: the embedded loopback default, overrides for several hosts, clean shutdown.
+
+Embedded default (no router, no multicast): each process is a Zenoh *peer* that listens on its own
+port on 127.0.0.1 and connects to a seed peer; gossip spreads the other peers, multicast scouting
+is off, and connection retries are fast. It needs nothing but ``lo``.
+
+For several machines a :class:`NetworkConfig` gives the mode (``peer`` | ``client``), ``listen``
+and ``connect`` endpoints, or a raw Zenoh config file (JSON5); ``zennet router`` starts a Zenoh
+router from the eclipse-zenoh wheel itself.
+
+Sessions are context managers, and :func:`install_signal_handlers` turns SIGTERM/SIGINT into
+SystemExit, so that subscribers and sessions are always undeclared and closed (a callback
+subscriber left open can hang the interpreter at exit).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import zenoh
+
+MODES = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config_file: str | None = None
+    extra: dict = field(default_factory=dict)  # further "path": value pairs for the Zenoh config
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"network mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+
+
+def loopback(port: int, seed_port: int | None = None) -> NetworkConfig:
+    """The embedded default: listen on 127.0.0.1:port, connect to the seed on 127.0.0.1:seed_port."""
+    connect = () if seed_port is None or seed_port == port else (f"tcp/127.0.0.1:{seed_port}",)
+    return NetworkConfig("peer", (f"tcp/127.0.0.1:{port}",), connect)
+
+
+def zenoh_config(net: NetworkConfig) -> zenoh.Config:
+    if net.config_file:
+        cfg = zenoh.Config.from_file(net.config_file)
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps(net.mode))
+        cfg.insert_json5("listen/endpoints", json.dumps(list(net.listen)))
+        cfg.insert_json5("connect/endpoints", json.dumps(list(net.connect)))
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("scouting/gossip/enabled", "true")
+        cfg.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}))
+    for path, value in net.extra.items():
+        cfg.insert_json5(path, json.dumps(value))
+    return cfg
+
+
+@contextmanager
+def open_session(net: NetworkConfig) -> Iterator[zenoh.Session]:
+    session = zenoh.open(zenoh_config(net))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def install_signal_handlers() -> None:
+    """SIGTERM and SIGINT raise SystemExit, so every ``with`` block and ``finally`` runs."""
+
+    def handler(signum, _frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
