@@ -123,6 +123,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_router(args: argparse.Namespace) -> int:
+    """A Zenoh router from the eclipse-zenoh wheel (mode "router"), until SIGTERM or Ctrl-C."""
+    import time
+
+    from zennet.session import NetworkConfig, install_signal_handlers, open_session
+
+    install_signal_handlers()
+    listen = tuple(args.listen or ["tcp/127.0.0.1:7447"])
+    net = NetworkConfig("router", listen, tuple(args.connect or ()), args.config)
+    with open_session(net) as session:
+        print(f"zennet router {session.info.zid()} listening on {', '.join(listen)}", flush=True)
+        try:
+            while True:
+                time.sleep(3600)
+        except SystemExit:
+            print("zennet router: stopped", flush=True)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from agents import bench
 
@@ -149,8 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_simulate)
+    r = sub.add_parser("router", help="run a Zenoh router for setups across hosts and subnets")
+    r.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:7447); repeatable")
+    r.add_argument("--connect", action="append", metavar="ENDPOINT", help="another router to connect to")
+    r.add_argument("--config", default=None, help="a raw Zenoh config file (JSON5) instead")
+    r.set_defaults(func=cmd_router)
     b = sub.add_parser("bench", help="benchmarks, printed as a table and written as JSON")
-    b.add_argument("suite", choices=["designer"], help="which benchmark")
+    b.add_argument("suite", choices=["designer", "network"], help="which benchmark")
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
     b.set_defaults(func=cmd_bench)

@@ -94,15 +94,7 @@ class DelaySection:
         from zennet import delay_models as dm
 
         try:
-            if self.kind == "fixed":
-                return dm.FixedDelay(self.params["tau"])
-            if self.kind == "sinusoid":
-                return dm.SinusoidDelay(self.params["mean"], self.params["amplitude"], self.params["omega"])
-            if self.kind == "uniform":
-                p = self.params
-                return dm.UniformDelay(p["low"], p["high"], p["hold"], seed=p.get("seed", 1),
-                                       max_rate=p.get("max_rate", 0.5), horizon=horizon + 1.0)
-            return dm.TraceDelay(*self.trace)
+            return dm.build(self.kind, self.params, horizon, self.trace)
         except dm.DelayModelError as exc:
             raise ScenarioError(f"delay: {exc}") from exc
 
@@ -128,6 +120,24 @@ class RunSection:
 
 
 @dataclass(frozen=True)
+class NetworkSection:
+    """[network]: empty for the embedded loopback default; or mode, listen and connect endpoints,
+    or a raw Zenoh config file (next to the scenario)."""
+
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    config: str | None = None
+
+    @property
+    def embedded(self) -> bool:
+        return not (self.listen or self.connect or self.config) and self.mode == "peer"
+
+
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream")
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     agent: Agent
@@ -138,6 +148,7 @@ class Scenario:
     run: RunSection
     source: str  # the file's text, kept for metadata
     base_dir: Path = Path(".")
+    network: NetworkSection = NetworkSection()
 
     def design_spec(self):
         """The designer input for this scenario's method."""
@@ -546,6 +557,35 @@ def _run(doc: dict, n_agents: int, n: int) -> RunSection:
     return RunSection(duration, dt, initial, seed, spread, rate)
 
 
+def _endpoints(field: str, val: Any) -> tuple[str, ...]:
+    if not isinstance(val, list) or not all(isinstance(e, str) for e in val):
+        raise ScenarioError(f"{field}: give a list of endpoints, e.g. [\"tcp/192.0.2.10:7447\"]")
+    for e in val:
+        proto, _, rest = e.partition("/")
+        if proto not in ENDPOINT_PROTOCOLS or not rest:
+            raise ScenarioError(f"{field}: {e!r} is not an endpoint like tcp/HOST:PORT "
+                                f"(protocols: {', '.join(ENDPOINT_PROTOCOLS)})")
+    return tuple(val)
+
+
+def _network(doc: dict, base_dir: Path) -> NetworkSection:
+    t = _table(doc, "network", required=False)
+    _no_unknown("network", t, ("mode", "listen", "connect", "config"))
+    mode = _choice("network.mode", t.get("mode", "peer"), ("peer", "client"))
+    config = t.get("config")
+    if config is not None:
+        if not isinstance(config, str) or Path(config).is_absolute() or ".." in Path(config).parts:
+            raise ScenarioError("network.config: give a Zenoh config file name inside the scenario's directory")
+        if not (base_dir / config).is_file():
+            raise ScenarioError(f"network.config: {config} not found next to the scenario")
+        config = str(base_dir / config)
+    net = NetworkSection(mode, _endpoints("network.listen", t.get("listen", [])),
+                         _endpoints("network.connect", t.get("connect", [])), config)
+    if mode == "client" and not net.connect and not config:
+        raise ScenarioError("network.connect: a client needs a router to connect to, e.g. [\"tcp/192.0.2.1:7447\"]")
+    return net
+
+
 def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -> Scenario:
     """Validate a scenario document given as TOML text."""
     if len(text.encode()) > MAX_FILE_BYTES:
@@ -554,7 +594,7 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{origin}: not valid TOML ({exc})") from exc
-    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis", "delay", "run"))
+    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis", "delay", "run", "network"))
     name = doc.get("name", Path(origin).stem)
     if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in "-_." for ch in name):
         raise ScenarioError("name: use letters, digits, '-', '_' or '.', e.g. name = \"ch3_ring5\"")
@@ -563,7 +603,7 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
     design = _design(doc, agent, graph.n)
     base = base_dir if base_dir is not None else Path(".")
     return Scenario(name, agent, graph, design, _analysis(doc), _delay(doc, base),
-                    _run(doc, graph.n, agent.A.shape[0]), text, base)
+                    _run(doc, graph.n, agent.A.shape[0]), text, base, _network(doc, base))
 
 
 def load(path: str | Path) -> Scenario:

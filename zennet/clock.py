@@ -48,3 +48,31 @@ def estimate_offset(exchanges: list[tuple[float, float, float]]) -> OffsetEstima
         raise ValueError("no usable clock exchange (every reply came back before its request)")
     t1, t2, t3 = min(valid, key=lambda e: e[2] - e[0])
     return OffsetEstimate(t2 - 0.5 * (t1 + t3), 0.5 * (t3 - t1), len(valid))
+
+
+def serve_clock(session, run_id: str, clock: RunClock):
+    """Declare the reference clock's queryable: every query is answered with the run time now."""
+    from zennet import keys
+
+    def on_query(query) -> None:
+        query.reply(keys.clock(run_id), repr(clock.now()).encode())
+
+    return session.declare_queryable(keys.clock(run_id), on_query)
+
+
+def measure_offset(session, run_id: str, local: RunClock, exchanges: int = 8,
+                   timeout: float = 1.0) -> OffsetEstimate:
+    """Offset of the reference run clock from ``local``, by ``exchanges`` queries (min round trip)."""
+    from zennet import keys
+
+    samples = []
+    for _ in range(exchanges):
+        t1 = local.now()
+        for reply in session.get(keys.clock(run_id), timeout=timeout):
+            if reply.ok is not None:
+                t3 = local.now()
+                samples.append((t1, float(reply.ok.payload.to_bytes().decode()), t3))
+                break
+    if not samples:
+        raise TimeoutError(f"no reply from the reference clock of run {run_id!r} within {timeout} s")
+    return estimate_offset(samples)

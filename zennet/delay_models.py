@@ -166,3 +166,24 @@ def per_link_models(base: DelayModel, links: list[tuple[int, int]], seed: int) -
         else:
             out[link] = base
     return out
+
+
+KINDS = ("fixed", "sinusoid", "uniform", "trace")
+
+
+def build(kind: str, params: dict, horizon: float = 3600.0,
+          trace: tuple[tuple[float, ...], tuple[float, ...]] | None = None) -> DelayModel:
+    """The schedule of a ``[delay]`` section: ``kind`` and its keys (tau | mean, amplitude, omega |
+    low, high, hold, seed, max_rate | a (t, tau) trace)."""
+    if kind == "fixed":
+        return FixedDelay(params.get("tau", 0.0))
+    if kind == "sinusoid":
+        return SinusoidDelay(params["mean"], params["amplitude"], params["omega"])
+    if kind == "uniform":
+        return UniformDelay(params["low"], params["high"], params["hold"], seed=params.get("seed", 1),
+                            max_rate=params.get("max_rate", 0.5), horizon=horizon + 1.0)
+    if kind == "trace":
+        if trace is None:
+            raise DelayModelError("a trace delay needs its (t, tau) columns")
+        return TraceDelay(*trace)
+    raise DelayModelError(f"unknown delay kind {kind!r}; use one of {', '.join(KINDS)}")

@@ -23,7 +23,7 @@ from pathlib import Path
 from zennet import codec, keys
 from zennet.clock import RunClock
 from zennet.delay_line import DelayLine
-from zennet.delay_models import FixedDelay, SinusoidDelay
+from zennet import delay_models
 from zennet.session import install_signal_handlers, loopback, open_session
 
 
@@ -37,8 +37,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--rate", type=float, default=200.0)
     p.add_argument("--duration", type=float, default=3.0)
     p.add_argument("--t0", type=float, required=True, help="start time on CLOCK_MONOTONIC")
-    p.add_argument("--tau", type=float, default=0.1)
-    p.add_argument("--jitter", type=float, default=0.0, help="sinusoidal delay amplitude (s), omega 1")
+    p.add_argument("--delay", default='{"kind": "fixed", "tau": 0.1}',
+                   help='the [delay] section as JSON, e.g. {"kind": "uniform", "low": 0.05, "high": 0.15, "hold": 0.05}')
     p.add_argument("--interpolate", action="store_true")
     p.add_argument("--out", required=True)
     return p.parse_args(argv)
@@ -48,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     install_signal_handlers()
     neighbours = [int(x) for x in args.neighbours.split(",") if x.strip()]
-    delay = SinusoidDelay(args.tau, args.jitter, 1.0) if args.jitter > 0 else FixedDelay(args.tau)
+    spec = json.loads(args.delay)
+    delay = delay_models.build(spec.pop("kind"), spec, horizon=args.duration + 10.0)
     period = 1.0 / args.rate
     clock = RunClock(t0=args.t0)
     lines = {j: DelayLine(delay, interpolate=args.interpolate, stale_after=10 * period) for j in neighbours}
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                             used = line.value_at(t_k)
                             if used.sample is None:
                                 stats["unusable"] += 1
-                            elif t_k > args.tau + 0.05:  # after the start-up transient
+                            elif t_k > delay.tau_max + 0.05:  # after the start-up transient
                                 stats["errors_ms"].append(1e3 * abs(used.age - used.target))
             finally:
                 for s in subs:
@@ -141,7 +142,7 @@ if __name__ == "__main__":
 
 
 def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 200.0, duration: float = 3.0,
-               tau: float = 0.1, jitter: float = 0.0, interpolate: bool = True, start_delay: float = 2.0,
+               delay: dict | None = None, interpolate: bool = True, start_delay: float = 2.0,
                run_id: str = "probe", kill: dict[int, float] | None = None, join: dict[int, float] | None = None,
                timeout: float = 60.0) -> dict[int, dict]:
     """Start one probe process per key of ``neighbours`` on loopback and collect their reports.
@@ -164,7 +165,8 @@ def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 20
             time.sleep(max(0.0, t0 + join[i] - time.monotonic()))
         cmd = [sys.executable, "-m", "zennet.probe", "--run", run_id, "--id", str(i), "--port", str(ports[i]),
                "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
-               "--duration", str(duration), "--t0", repr(t0), "--tau", str(tau), "--jitter", str(jitter),
+               "--duration", str(duration), "--t0", repr(t0),
+               "--delay", json.dumps(delay or {"kind": "fixed", "tau": 0.1}),
                "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else [])
         procs[i] = subprocess.Popen(cmd)
     for i, at in (kill or {}).items():

@@ -68,3 +68,13 @@ def test_oversized_file(tmp_path):
     big.write_text(GOOD + "#" * (1 << 20))
     with pytest.raises(ScenarioError, match="larger than"):
         load(big)
+
+
+def test_network_section():
+    assert parse(GOOD).network.embedded
+    sc = parse(GOOD + '\n[network]\nmode = "client"\nconnect = ["tcp/192.0.2.1:7447"]\n')
+    assert sc.network.mode == "client" and sc.network.connect == ("tcp/192.0.2.1:7447",)
+    for bad, field in [('mode = "router"', "network.mode"), ('listen = ["192.0.2.1:7447"]', "network.listen"),
+                       ('mode = "client"', "network.connect"), ('config = "/etc/zenoh.json5"', "network.config")]:
+        with pytest.raises(ScenarioError, match=field):
+            parse(GOOD + f"\n[network]\n{bad}\n")

@@ -91,3 +91,21 @@ def test_clock_offset_estimate_takes_the_fastest_exchange():
     assert est.error_bound == pytest.approx(0.0005)
     clock = RunClock(t0=100.0, offset=0.0)
     assert clock.to_local(clock.now()) == pytest.approx(clock.now() + 100.0, abs=1e-3)
+
+
+def test_offset_over_a_zenoh_queryable():
+    import time
+
+    from zennet.clock import measure_offset, serve_clock
+    from zennet.session import free_port, loopback, open_session
+
+    a_port, b_port = free_port(), free_port()
+    reference = RunClock(t0=time.monotonic() - 50.0)  # the launcher's run clock reads 50 s
+    local = RunClock(t0=time.monotonic())  # an agent whose own clock reads 0
+    with open_session(loopback(a_port)) as a, open_session(loopback(b_port, a_port)) as b:
+        q = serve_clock(a, "c", reference)
+        time.sleep(0.5)
+        est = measure_offset(b, "c", local)
+        q.undeclare()
+    assert est.offset == pytest.approx(50.0, abs=max(est.error_bound, 1e-3))
+    assert est.error_bound < 0.01

@@ -37,7 +37,7 @@ def check_complete(reports, neighbours):
 @pytest.mark.parametrize("n", [2, 5])
 def test_exchange_at_200_hz_without_loss_and_with_the_target_delay(tmp_path, n):
     neighbours = ring(n) if n > 2 else {0: [1], 1: [0]}
-    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, tau=0.1)
+    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0)
     assert set(reports) == set(neighbours)
     check_complete(reports, neighbours)
     errors, lat = stats(reports)
@@ -48,19 +48,23 @@ def test_exchange_at_200_hz_without_loss_and_with_the_target_delay(tmp_path, n):
     assert all(r["links"][k]["late"] == 0 for r in reports.values() for k in r["links"])
 
 
-def test_sinusoidal_delay_is_realised_in_order(tmp_path):
+@pytest.mark.parametrize("delay", [
+    {"kind": "sinusoid", "mean": 0.1, "amplitude": 0.05, "omega": 1.0},
+    {"kind": "uniform", "low": 0.05, "high": 0.15, "hold": 0.05, "seed": 3},
+])
+def test_time_varying_delays_are_realised_in_order(tmp_path, delay):
     neighbours = {0: [1], 1: [0]}
-    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, tau=0.1, jitter=0.05)
+    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, delay=delay)
     check_complete(reports, neighbours)
     errors, _ = stats(reports)
-    report_line(f"transport sinusoid 0.1 + 0.05 cos t: delay error p50 {np.percentile(errors, 50):.3f} ms, "
+    report_line(f"transport {delay['kind']} delay: error p50 {np.percentile(errors, 50):.3f} ms, "
                 f"p99 {np.percentile(errors, 99):.3f} ms")
     assert np.percentile(errors, 99) < 5.0
 
 
 def test_killed_neighbour_goes_stale_and_the_others_carry_on(tmp_path):
     neighbours = {0: [1], 1: [0, 2], 2: [1]}
-    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, tau=0.05, kill={2: 1.0})
+    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, delay={"kind": "fixed", "tau": 0.05}, kill={2: 1.0})
     assert 2 not in reports and {0, 1} <= set(reports)
     link = reports[1]["links"]["2"]
     assert link["stale"] > 0 and link["received"] < reports[1]["published"]
@@ -69,7 +73,7 @@ def test_killed_neighbour_goes_stale_and_the_others_carry_on(tmp_path):
 
 def test_late_joining_neighbour(tmp_path):
     neighbours = {0: [1], 1: [0]}
-    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, tau=0.05, join={1: 1.0})
+    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, delay={"kind": "fixed", "tau": 0.05}, join={1: 1.0})
     assert reports[1]["first_tick"] > 150  # started about a second late, without replaying ticks
     link = reports[0]["links"]["1"]
     assert link["received"] > 300 and link["seqs"][0] >= reports[1]["first_tick"]
@@ -104,7 +108,7 @@ def test_garbage_on_the_keys_is_counted_and_dropped(tmp_path):
     result = {}
 
     def probes():
-        result.update(run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, tau=0.05, run_id="g"))
+        result.update(run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, delay={"kind": "fixed", "tau": 0.05}, run_id="g"))
 
     th = threading.Thread(target=probes)
     th.start()
@@ -143,3 +147,27 @@ def test_probe_exits_within_a_second_of_sigterm(tmp_path):
     report_line(f"probe exit after SIGTERM: {elapsed * 1e3:.0f} ms")
     assert elapsed < 1.0
     assert json.loads(out.read_text())["published"] > 100  # its report was written on the way out
+
+
+def test_clients_talk_through_a_zennet_router(tmp_path):
+    from zennet.session import NetworkConfig, free_port, open_session
+
+    port = free_port()
+    router = subprocess.Popen([sys.executable, "-m", "agents.cli", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert "listening" in router.stdout.readline()
+        client = NetworkConfig("client", (), (f"tcp/127.0.0.1:{port}",))
+        got = []
+        with open_session(client) as a, open_session(client) as b:
+            sub = a.declare_subscriber("zennet/r/agent/0/y", lambda s: got.append(s.payload.to_bytes()))
+            time.sleep(0.5)
+            b.put("zennet/r/agent/0/y", b"hello")
+            deadline = time.monotonic() + 5
+            while not got and time.monotonic() < deadline:
+                time.sleep(0.05)
+            sub.undeclare()
+        assert got == [b"hello"]
+    finally:
+        router.send_signal(signal.SIGTERM)
+        assert router.wait(timeout=5) == 0
