@@ -88,6 +88,10 @@ class DelaySection:
     params: dict  # the kind's keys (validated), e.g. {"tau": 0.14}
     per_link: bool
     trace: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # (t, tau) for kind = "trace"
+    loss: float = 0.0  # probability that a sample is dropped at the receiver (seeded)
+    stale_after: float | None = None  # None: 10 control periods
+    stale_policy: str = "hold"  # hold | drop
+    interpolation: str = "hold"  # hold: latest sample at or before t - tau; linear
 
     def model(self, horizon: float):
         """The zennet delay schedule this section describes."""
@@ -132,6 +136,14 @@ class NetworkSection:
     @property
     def embedded(self) -> bool:
         return not (self.listen or self.connect or self.config) and self.mode == "peer"
+
+    def session_config(self, port: int, seed_port: int):
+        """The zennet session config of one process: loopback peers by default, else this section."""
+        from zennet.session import NetworkConfig, loopback
+
+        if self.embedded:
+            return loopback(port, seed_port)
+        return NetworkConfig(self.mode, self.listen, self.connect, self.config)
 
 
 ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream")
@@ -472,8 +484,16 @@ def _delay(doc: dict, base_dir: Path) -> DelaySection:
     t = _table(doc, "delay", required=False)
     kind = _choice("delay.kind", t.get("kind", "fixed"), DELAY_KINDS)
     allowed = DELAY_KEYS[kind]
-    _no_unknown("delay", t, ("kind", "per_link") + allowed)
+    _no_unknown("delay", t, ("kind", "per_link", "loss", "stale_after", "stale_policy", "interpolation") + allowed)
     per_link = _bool("delay.per_link", t.get("per_link", False))
+    loss = _number("delay.loss", t.get("loss", 0.0))
+    if not 0 <= loss < 1:
+        raise ScenarioError(f"delay.loss: a probability in [0, 1), got {loss}")
+    stale_after = t.get("stale_after")
+    if stale_after is not None:
+        stale_after = _positive("delay.stale_after", stale_after)
+    stale_policy = _choice("delay.stale_policy", t.get("stale_policy", "hold"), ("hold", "drop"))
+    interpolation = _choice("delay.interpolation", t.get("interpolation", "hold"), ("hold", "linear"))
     params: dict = {}
     for key in allowed:
         if key not in t:
@@ -494,7 +514,7 @@ def _delay(doc: dict, base_dir: Path) -> DelaySection:
     trace = None
     if kind == "trace":
         trace = _read_trace(params["file"], base_dir)
-    section = DelaySection(kind, params, per_link, trace)
+    section = DelaySection(kind, params, per_link, trace, loss, stale_after, stale_policy, interpolation)
     section.model(horizon=1.0)  # validates the parameters now, with the field's name
     return section
 

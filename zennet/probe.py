@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from zennet import codec, keys
-from zennet.clock import RunClock
+from zennet.clock import RunClock, measure_offset, serve_clock
 from zennet.delay_line import DelayLine
 from zennet import delay_models
 from zennet.session import install_signal_handlers, loopback, open_session
@@ -40,6 +40,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--delay", default='{"kind": "fixed", "tau": 0.1}',
                    help='the [delay] section as JSON, e.g. {"kind": "uniform", "low": 0.05, "high": 0.15, "hold": 0.05}')
     p.add_argument("--interpolate", action="store_true")
+    p.add_argument("--sync-clock", action="store_true",
+                   help="probe 0 serves the reference clock; the others measure their offset to it")
     p.add_argument("--out", required=True)
     return p.parse_args(argv)
 
@@ -51,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = json.loads(args.delay)
     delay = delay_models.build(spec.pop("kind"), spec, horizon=args.duration + 10.0)
     period = 1.0 / args.rate
-    clock = RunClock(t0=args.t0)
+    clock = RunClock(t0=args.t0)  # --t0 is on the reference clock (probe 0's), as is the run time
     lines = {j: DelayLine(delay, interpolate=args.interpolate, stale_after=10 * period) for j in neighbours}
     drops: dict[str, int] = {}
     latency: dict[int, list[float]] = {j: [] for j in neighbours}
@@ -80,6 +82,13 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         with open_session(loopback(args.port, args.seed_port)) as session:
+            queryable = None
+            if args.sync_clock and args.id == 0:
+                queryable = serve_clock(session, args.run, RunClock(t0=0.0))  # raw reference time
+            elif args.sync_clock:
+                est = _offset_with_retry(session, args.run)
+                clock = RunClock(t0=args.t0, offset=est.offset)
+                stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
             subs = [session.declare_subscriber(keys.output(args.run, j), on_sample) for j in neighbours]
             token = session.liveliness().declare_token(keys.alive(args.run, args.id))
             pub = session.declare_publisher(keys.output(args.run, args.id),
@@ -111,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
                     s.undeclare()
                 pub.undeclare()
                 token.undeclare()
+                if queryable is not None:
+                    queryable.undeclare()
     finally:
         with lock:
             report = {**stats, "drops": drops, "first_tick": first,
@@ -118,6 +129,16 @@ def main(argv: list[str] | None = None) -> int:
                                          "gaps": _gaps(seqs[j])} for j in neighbours}}
         Path(args.out).write_text(json.dumps(report))
     return 0
+
+
+def _offset_with_retry(session, run_id: str, attempts: int = 20):
+    """The reference clock may not be up yet: retry for a few seconds."""
+    for _ in range(attempts):
+        try:
+            return measure_offset(session, run_id, RunClock(t0=0.0), exchanges=8, timeout=0.5)
+        except TimeoutError:
+            time.sleep(0.2)
+    raise TimeoutError(f"no reference clock for run {run_id!r}")
 
 
 def _gaps(seq: list[int]) -> int:
@@ -144,7 +165,7 @@ if __name__ == "__main__":
 def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 200.0, duration: float = 3.0,
                delay: dict | None = None, interpolate: bool = True, start_delay: float = 2.0,
                run_id: str = "probe", kill: dict[int, float] | None = None, join: dict[int, float] | None = None,
-               timeout: float = 60.0) -> dict[int, dict]:
+               sync_clock: bool = False, timeout: float = 60.0) -> dict[int, dict]:
     """Start one probe process per key of ``neighbours`` on loopback and collect their reports.
 
     ``kill`` maps a probe id to the run time at which it is sent SIGKILL (its report is then absent);
@@ -167,7 +188,8 @@ def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 20
                "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
                "--duration", str(duration), "--t0", repr(t0),
                "--delay", json.dumps(delay or {"kind": "fixed", "tau": 0.1}),
-               "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else [])
+               "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else []) \
+            + (["--sync-clock"] if sync_clock else [])
         procs[i] = subprocess.Popen(cmd)
     for i, at in (kill or {}).items():
         time.sleep(max(0.0, t0 + at - time.monotonic()))

@@ -78,3 +78,16 @@ def test_network_section():
                        ('mode = "client"', "network.connect"), ('config = "/etc/zenoh.json5"', "network.config")]:
         with pytest.raises(ScenarioError, match=field):
             parse(GOOD + f"\n[network]\n{bad}\n")
+
+
+def test_delay_line_options():
+    sc = parse(with_("per_link = false", 'per_link = false\nloss = 0.05\nstale_after = 0.2\n'
+                                         'stale_policy = "drop"\ninterpolation = "linear"'))
+    d = sc.delay
+    assert (d.loss, d.stale_after, d.stale_policy, d.interpolation) == (0.05, 0.2, "drop", "linear")
+    for bad, field in [("loss = 1.5", "delay.loss"), ('stale_policy = "keep"', "delay.stale_policy"),
+                       ("stale_after = 0", "delay.stale_after"), ('interpolation = "cubic"', "delay.interpolation")]:
+        with pytest.raises(ScenarioError, match=field):
+            parse(with_("per_link = false", f"per_link = false\n{bad}"))
+    net = parse(GOOD).network.session_config(7001, 7000)
+    assert net.listen == ("tcp/127.0.0.1:7001",) and net.connect == ("tcp/127.0.0.1:7000",)

@@ -171,3 +171,17 @@ def test_clients_talk_through_a_zennet_router(tmp_path):
     finally:
         router.send_signal(signal.SIGTERM)
         assert router.wait(timeout=5) == 0
+
+
+def test_agents_estimate_their_clock_offset_and_keep_the_delay(tmp_path):
+    neighbours = {0: [1], 1: [0], 2: [1]}
+    reports = run_probes(neighbours, tmp_path, rate=RATE, duration=2.0, sync_clock=True)
+    for i in (1, 2):
+        r = reports[i]
+        # one machine: the true offset is 0; the estimate must be within its own error bound
+        assert abs(r["clock_offset_s"]) <= r["clock_error_bound_s"] + 1e-4
+        assert r["clock_error_bound_s"] < 0.005
+    errors, _ = stats(reports)
+    report_line(f"transport with clock offsets: bound {max(reports[i]['clock_error_bound_s'] for i in (1, 2)) * 1e3:.3f} ms, "
+                f"delay error p99 {np.percentile(errors, 99):.3f} ms")
+    assert np.percentile(errors, 99) < 5.0
