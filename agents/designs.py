@@ -73,7 +73,8 @@ class DesignedLaw:
             return self.baseline_law()
         if self.method == "delayed_output_feedback":
             plant = OutputPlant(sc.agent.A, sc.agent.B, sc.agent.C)
-            k1, k2, beta = float(doc["k1"]), float(doc["k2"]), float(doc["beta"]) if relative else 0.0
+            k1, k2 = float(doc["k1"]), float(doc["k2"])
+            beta = float(doc["beta"]) if relative else 0.0
             offsets = formation_offsets(plant, k1, k2, beta, sc.graph.laplacian, self.targets)
             return plant.law(k1, k2, beta, offsets)
         k = np.asarray(doc["K"], float)
