@@ -142,6 +142,61 @@ def cmd_router(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_launch(args: argparse.Namespace) -> int:
+    import time
+    from dataclasses import replace
+
+    from agents.designs import load_design, run_design
+    from agents.launch import launch
+    from agents.verify import verify
+
+    scenario = load(args.config)
+    overrides: dict = {}
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ScenarioError("--duration: must be > 0 s")
+        scenario = replace(scenario, run=replace(scenario.run, duration=args.duration))
+        overrides["duration"] = args.duration
+    if args.tau is not None:
+        if args.tau < 0:
+            raise ScenarioError("--tau: must be >= 0 s")
+        scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed", params={"tau": args.tau},
+                                                   per_link=False))
+        overrides["tau"] = args.tau
+    rundir = Path(args.output or f"runs/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    progress = Progress(quiet=args.quiet)
+    doc = load_design(Path(args.design), scenario).document if args.design else run_design(scenario, progress)
+    info = launch(scenario, rundir, doc, progress, overrides)
+    progress.clear()
+    report = {**verify(rundir), "launch": info}
+    (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if not args.quiet:
+        d = report["delay_error_ms"]
+        rows = [("converged", report["converged"]), ("settling time [s]", _fmt(report["settling_time"], 3)),
+                ("cost J", _fmt(report["cost"], 2)),
+                ("delay error p50/p99/max [ms]", f"{d['p50']:.3f} / {d['p99']:.3f} / {d['max']:.3f}"),
+                ("late ticks", report["late_ticks"]), ("lost samples", report["lost_samples"]),
+                ("fidelity (max deviation / spread)", _fmt(report["fidelity_deviation"])),
+                ("verified", report["verified"])]
+        print(_table_text(rows))
+        print(f"wrote {rundir}")
+    return 0 if report["verified"] else 1
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from agents.verify import verify
+
+    rundir = Path(args.run)
+    if not (rundir / "scenario.toml").exists():
+        raise ScenarioError(f"{rundir}: not a run directory (no scenario.toml)")
+    if not args.verify:
+        raise ScenarioError("replay: only --verify is available in this version")
+    report = verify(rundir)
+    (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report["checks"]), "verified" if report["verified"] else "NOT verified")
+    return 0 if report["verified"] else 1
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from agents import bench
 
@@ -168,6 +223,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_simulate)
+    la = sub.add_parser("launch", help="run the scenario live: one process per agent over Zenoh, then verify")
+    la.add_argument("config", help="scenario file (TOML)")
+    la.add_argument("-o", "--output", default=None, help="run directory (default runs/<name>-<time>)")
+    la.add_argument("--design", default=None, help="use this design.json instead of designing")
+    la.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
+    la.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
+    la.add_argument("-q", "--quiet", action="store_true")
+    la.set_defaults(func=cmd_launch)
+    rp = sub.add_parser("replay", help="verify a run directory against its design and the reference")
+    rp.add_argument("run", help="run directory")
+    rp.add_argument("--verify", action="store_true", help="re-execute and check the run (report.json)")
+    rp.set_defaults(func=cmd_replay)
     r = sub.add_parser("router", help="run a Zenoh router for setups across hosts and subnets")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:7447); repeatable")

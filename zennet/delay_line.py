@@ -27,6 +27,9 @@ import numpy as np
 from zennet.codec import Sample
 
 POLICIES = ("hold", "drop")
+#: sample times and t - tau are sums of float periods: a sample due exactly at t - tau may compare
+#: a few ulps late. Times this close count as equal (1 ns; nothing is used more than 1 ns early).
+TIME_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -81,24 +84,27 @@ class DelayLine:
             self._samples.popleft()
         return True
 
-    def value_at(self, t: float) -> Used:
-        tau = float(self.delay(t))
+    def value_at(self, t: float, tau: float | None = None, prune: bool = True) -> Used:
+        """The output at t - tau (tau = the line's own schedule unless given). With ``prune`` the
+        samples before the one used are discarded: theta = t - tau(t) never decreases when
+        |dtau/dt| < 1. Reads at other delays (an agent's own history) pass ``prune=False``."""
+        tau = float(self.delay(t)) if tau is None else float(tau)
         stale = self._last_recv is None or t - self._last_recv > self.stale_after
         if stale and self._last_recv is not None:
             self.counters["stale"] += 1
             if self.stale_policy == "drop":
                 return Used(None, None, None, tau, True)
         theta = t - tau
-        k = bisect.bisect_right(self._times, theta) - 1
+        k = bisect.bisect_right(self._times, theta + TIME_EPS) - 1
         if k < 0:
             return Used(None, None, None, tau, stale)
-        # theta never decreases (|dtau/dt| < 1): samples before k are not needed again
-        for _ in range(k - 1):
-            self._times.popleft()
-            self._samples.popleft()
-        k = min(k, 1)
+        if prune:
+            for _ in range(k - 1):
+                self._times.popleft()
+                self._samples.popleft()
+            k = min(k, 1)
         s = self._samples[k]
-        if self.interpolate and k + 1 < len(self._samples):
+        if self.interpolate and k + 1 < len(self._samples) and theta > s.t + TIME_EPS:
             nxt = self._samples[k + 1]
             w = (theta - s.t) / (nxt.t - s.t)
             value = tuple(a + w * (b - a) for a, b in zip(s.y, nxt.y))

@@ -1,0 +1,233 @@
+"""One agent process of a live run: plant + delayed control law + soft real-time loop + MCAP.
+
+    python -m agents.agent --rundir RUN --id I --port P --seed-port S --run-id R
+
+Reads RUN/scenario.toml and RUN/design.json, joins the run's Zenoh mesh, announces itself
+(liveliness), waits for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute
+deadlines, no busy wait). Each tick it publishes its output y_k = C x_k, reads the neighbours'
+delayed outputs through delay lines and its own from its own history, computes
+    u_k = -F0 x_k + F1' y_i(t_k - tau_ii) - G' z_k + v_i,  z_k = sum_j (y_i(t_k - tau_ij) - y_j(t_k - tau_ij))
+((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C), and integrates its plant exactly (zero-order
+hold) over the real elapsed time to the next tick (an overrun is counted and integrated over).
+Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
+target, value) and the tick timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agents.designs import load_design
+from agents.recording import McapRecorder
+from agents.launch import load_run_scenario
+from designer import graphs
+from designer.discretize import ZohPlant
+from zennet import codec, delay_models, keys
+from zennet.clock import RunClock
+from zennet.delay_line import TIME_EPS, DelayLine, Used
+from zennet.session import install_signal_handlers, open_session
+
+
+def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(F1', G') with F1 = F1' C and G = G' C: the law acting on published outputs."""
+    out = []
+    for mat in (law.F1, law.G):
+        sol, *_ = np.linalg.lstsq(c.T, mat.T, rcond=None)
+        if np.max(np.abs(sol.T @ c - mat), initial=0.0) > 1e-9 * max(1.0, np.abs(mat).max(initial=0.0)):
+            raise ValueError("the control law uses more than the published output y = C x")
+        out.append(sol.T)
+    return out[0], out[1]
+
+
+def link_delay(scenario, i: int, j: int, horizon: float):
+    """tau_ij(t) of the link j -> i (per_link: an independent realisation, as in the simulator)."""
+    base = scenario.delay.model(horizon)
+    if not scenario.delay.per_link:
+        return base
+    return delay_models.per_link_models(base, [(i, j)], seed=scenario.delay.params.get("seed", scenario.run.seed)
+                                        * 1000 + i * 100 + j)[(i, j)]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m agents.agent")
+    p.add_argument("--rundir", required=True)
+    p.add_argument("--id", type=int, required=True)
+    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--seed-port", type=int, required=True)
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--start-timeout", type=float, default=60.0)
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    install_signal_handlers()
+    rundir = Path(args.rundir)
+    scenario = load_run_scenario(rundir)
+    design = load_design(rundir / "design.json", scenario)
+    i, run = args.id, args.run_id
+    law = design.law()
+    a, b, c = scenario.agent.A, scenario.agent.B, scenario.agent.C
+    f1_out, g_out = output_law(law, c)
+    offset = np.zeros(b.shape[1]) if law.offsets is None else np.asarray(law.offsets[i], float)
+    rate = scenario.run.rate_hz
+    period = 1.0 / rate
+    duration = scenario.run.duration
+    neighbours = graphs.neighbours(scenario.graph.laplacian, i)
+    fixed_tau = design.design_tau
+    interpolate = scenario.delay.interpolation == "linear"
+    stale_after = scenario.delay.stale_after or 10 * period
+
+    def line_for(j: int) -> DelayLine:
+        delay = delay_models.FixedDelay(fixed_tau) if fixed_tau is not None else link_delay(scenario, i, j, duration)
+        return DelayLine(delay, interpolate=interpolate, stale_after=stale_after,
+                         stale_policy=scenario.delay.stale_policy,
+                         loss=scenario.delay.loss if j != i else 0.0, seed=scenario.run.seed * 7919 + i * 101 + j)
+
+    lines = {j: line_for(j) for j in neighbours}
+    own_line = line_for(i)  # the agent's own history, fed every tick, read at each link's delay
+    x_init = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
+    x = x_init[i].copy()
+    # the history x_j(theta) = x_j(0) for theta < 0 (the thesis's convention, and the simulator's):
+    # every agent knows the initial states from the scenario, so no sample is needed for it
+    y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
+    plant = ZohPlant(a, b)
+    lock = threading.Lock()
+    drops: dict[str, int] = {}
+    start = threading.Event()
+    t0_box: list[float] = []
+    clock_box: list[RunClock] = []
+
+    def on_start(sample) -> None:
+        if not start.is_set():
+            try:
+                t0_box.append(float(json.loads(sample.payload.to_bytes())["t0"]))
+                start.set()
+            except (ValueError, KeyError, TypeError):
+                pass
+
+    def on_sample(sample) -> None:
+        if not clock_box:
+            return
+        now = clock_box[0].now()
+        try:
+            s = codec.decode(sample.payload.to_bytes(), run=run, dim=c.shape[0])
+        except codec.CodecError as exc:
+            with lock:
+                drops[exc.kind] = drops.get(exc.kind, 0) + 1
+            return
+        with lock:
+            line = lines.get(s.sender)
+            if line is None:
+                drops["wrong_sender"] = drops.get("wrong_sender", 0) + 1
+            else:
+                line.push(s, now)
+
+    net = scenario.network.session_config(args.port, args.seed_port)
+    stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0}
+    with open_session(net) as session:
+        start_sub = session.declare_subscriber(keys.start(run), on_start)
+        subs = [session.declare_subscriber(keys.output(run, j), on_sample) for j in neighbours]
+        pub = session.declare_publisher(keys.output(run, i), congestion_control=_block(), reliability=_reliable())
+        token = session.liveliness().declare_token(keys.alive(run, i))
+        recorder = None
+        try:
+            if not start.wait(args.start_timeout):
+                print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
+                return 3
+            clock = RunClock(t0=t0_box[0])
+            clock_box.append(clock)
+            recorder = McapRecorder(rundir / f"agent-{i}.mcap", "live", run, [i], scenario.source, design.document,
+                                    clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
+            steps = int(round(duration * rate))
+            t_prev = 0.0
+            u = np.zeros(b.shape[1])
+            for k in range(steps + 1):
+                deadline = k * period
+                wait = clock.to_local(deadline) - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                wake = clock.now()
+                late = wake - deadline > 0.5 * period
+                if late:
+                    stats["late_ticks"] += 1
+                    stats["max_overrun_s"] = max(stats["max_overrun_s"], wake - deadline)
+                t = deadline
+                if k > 0:  # integrate the plant over the real elapsed step (ZOH of the last input)
+                    x = plant.step(x, u, t - t_prev)
+                t_prev = t
+                y = c @ x
+                sample = codec.Sample(run, i, k, t, k, tuple(float(v) for v in y), clock.now())
+                pub.put(codec.encode(sample))
+                own_line.push(sample, t)
+                used = []
+                z = np.zeros(c.shape[0])
+                with lock:
+                    for j in neighbours:
+                        uj = _or_history(lines[j].value_at(t), t, y_hist[j])
+                        # own output at the same delayed time as the neighbour's: z_i of (3.56)
+                        mine = _or_history(own_line.value_at(t, tau=uj.target, prune=False), t, y_hist[i])
+                        if uj.value is not None and mine.value is not None:
+                            z += np.asarray(mine.value) - np.asarray(uj.value)
+                        for who, got in ((j, uj), (i, mine)):
+                            if got.value is not None:
+                                used.append(_used_record(who, got, t, j))
+                own_d = _or_history(own_line.value_at(t, prune=False), t, y_hist[i])
+                if own_d.value is not None and np.any(f1_out):
+                    used.append(_used_record(i, own_d, t, "own"))
+                u = -law.F0 @ x - g_out @ z + offset
+                if own_d.value is not None:
+                    u = u + f1_out @ np.asarray(own_d.value)
+                recorder.tick(i, k, t, x, u, z, used,
+                              timing={"deadline": deadline, "wake": wake, "late": bool(late)})
+                stats["ticks"] += 1
+        finally:
+            if recorder is not None:
+                recorder.close()
+            for s in subs:
+                s.undeclare()
+            start_sub.undeclare()
+            pub.undeclare()
+            token.undeclare()
+            report = {"id": i, **stats, "drops": drops,
+                      "links": {str(j): dict(lines[j].counters) for j in neighbours}}
+            (rundir / f"agent-{i}.json").write_text(json.dumps(report))
+    return 0
+
+
+def _or_history(got: Used, t: float, y0: tuple[float, ...]) -> Used:
+    """Before t - tau reaches 0 the delayed output is the initial one, x(theta) = x(0)."""
+    if got.value is None and t - got.target < -TIME_EPS:
+        return Used(y0, None, got.target, got.target, False)
+    return got
+
+
+def _used_record(sender: int, got: Used, t: float, role) -> dict:
+    """One entry of the tick's ``used`` list (seq null: the initial-state history)."""
+    s = got.sample
+    return {"sender": sender, "seq": None if s is None else s.seq,
+            "sample_time": (t - got.target) if s is None else s.t, "age": got.age, "target": got.target,
+            "value": list(got.value), "stale": bool(got.stale), "for": role}
+
+
+def _block():
+    import zenoh
+
+    return zenoh.CongestionControl.BLOCK
+
+
+def _reliable():
+    import zenoh
+
+    return zenoh.Reliability.RELIABLE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
