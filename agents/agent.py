@@ -32,7 +32,8 @@ from designer.discretize import ZohPlant
 from zennet import codec, delay_models, keys
 from zennet.clock import RunClock
 from zennet.delay_line import TIME_EPS, DelayLine, Used
-from zennet.session import install_signal_handlers, open_session
+from zennet.receiver import Receiver
+from zennet.session import declare_reliable_publisher, install_signal_handlers, open_session
 
 
 def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,8 +100,6 @@ def main(argv=None) -> int:
     # every agent knows the initial states from the scenario, so no sample is needed for it
     y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
     plant = ZohPlant(a, b)
-    lock = threading.Lock()
-    drops: dict[str, int] = {}
     start = threading.Event()
     t0_box: list[float] = []
     clock_box: list[RunClock] = []
@@ -113,29 +112,15 @@ def main(argv=None) -> int:
             except (ValueError, KeyError, TypeError):
                 pass
 
-    def on_sample(sample) -> None:
-        if not clock_box:
-            return
-        now = clock_box[0].now()
-        try:
-            s = codec.decode(sample.payload.to_bytes(), run=run, dim=c.shape[0])
-        except codec.CodecError as exc:
-            with lock:
-                drops[exc.kind] = drops.get(exc.kind, 0) + 1
-            return
-        with lock:
-            line = lines.get(s.sender)
-            if line is None:
-                drops["wrong_sender"] = drops.get("wrong_sender", 0) + 1
-            else:
-                line.push(s, now)
+    receiver = Receiver(run, lines, lambda: clock_box[0].now() if clock_box else None, dim=c.shape[0])
+    lock = receiver.lock
 
     net = scenario.network.session_config(args.port, args.seed_port)
     stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0}
     with open_session(net) as session:
         start_sub = session.declare_subscriber(keys.start(run), on_start)
-        subs = [session.declare_subscriber(keys.output(run, j), on_sample) for j in neighbours]
-        pub = session.declare_publisher(keys.output(run, i), congestion_control=_block(), reliability=_reliable())
+        subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
+        pub = declare_reliable_publisher(session, keys.output(run, i))
         token = session.liveliness().declare_token(keys.alive(run, i))
         recorder = None
         try:
@@ -196,7 +181,7 @@ def main(argv=None) -> int:
             start_sub.undeclare()
             pub.undeclare()
             token.undeclare()
-            report = {"id": i, **stats, "drops": drops,
+            report = {"id": i, **stats, "drops": dict(receiver.drops),
                       "links": {str(j): dict(lines[j].counters) for j in neighbours}}
             (rundir / f"agent-{i}.json").write_text(json.dumps(report))
     return 0
@@ -215,18 +200,6 @@ def _used_record(sender: int, got: Used, t: float, role) -> dict:
     return {"sender": sender, "seq": None if s is None else s.seq,
             "sample_time": (t - got.target) if s is None else s.t, "age": got.age, "target": got.target,
             "value": list(got.value), "stale": bool(got.stale), "for": role}
-
-
-def _block():
-    import zenoh
-
-    return zenoh.CongestionControl.BLOCK
-
-
-def _reliable():
-    import zenoh
-
-    return zenoh.Reliability.RELIABLE
 
 
 if __name__ == "__main__":

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from agents.scenario import Scenario, ScenarioError
-from designer import graphs
 from designer.chapter5 import OutputPlant, formation_offsets
 from designer.lqr import node_lqr
 from designer.simulate import LinearDelayLaw
@@ -106,7 +105,3 @@ def load_design(path: Path, scenario: Scenario) -> DesignedLaw:
     if len(doc.get("laplacian_eigenvalues", [None] * scenario.graph.n)) != scenario.graph.n:
         raise ScenarioError(f"--design: {path} was made for another number of agents")
     return DesignedLaw(scenario, doc)
-
-
-def spectrum_of(scenario: Scenario) -> graphs.Spectrum:
-    return graphs.spectrum(scenario.graph.laplacian, scenario.graph.topology)

@@ -16,7 +16,6 @@ import argparse
 import json
 import math
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -24,7 +23,8 @@ from zennet import codec, keys
 from zennet.clock import RunClock, measure_offset, serve_clock
 from zennet.delay_line import DelayLine
 from zennet import delay_models
-from zennet.session import install_signal_handlers, loopback, open_session
+from zennet.receiver import Receiver
+from zennet.session import declare_reliable_publisher, install_signal_handlers, loopback, open_session
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -55,30 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     period = 1.0 / args.rate
     clock = RunClock(t0=args.t0)  # --t0 is on the reference clock (probe 0's), as is the run time
     lines = {j: DelayLine(delay, interpolate=args.interpolate, stale_after=10 * period) for j in neighbours}
-    drops: dict[str, int] = {}
     latency: dict[int, list[float]] = {j: [] for j in neighbours}
     seqs: dict[int, list[int]] = {j: [] for j in neighbours}
-    lock = threading.Lock()
+
+    def accepted(s: codec.Sample, now: float) -> None:
+        latency[s.sender].append(now - s.sent)
+        seqs[s.sender].append(s.seq)
+
+    clock_box = [clock]
+    receiver = Receiver(args.run, lines, lambda: clock_box[0].now(), on_accept=accepted)
+    lock = receiver.lock  # guards the delay lines between Zenoh's thread and the tick loop
     first: int | None = None
     stats = {"id": args.id, "published": 0, "ticks": 0, "late_ticks": 0, "errors_ms": [], "unusable": 0}
-
-    def on_sample(sample) -> None:
-        now = clock.now()
-        try:
-            s = codec.decode(sample.payload.to_bytes(), run=args.run)
-        except codec.CodecError as exc:
-            with lock:
-                drops[exc.kind] = drops.get(exc.kind, 0) + 1
-            return
-        line = lines.get(s.sender)
-        if line is None or str(sample.key_expr) != keys.output(args.run, s.sender):
-            with lock:
-                drops["wrong_key"] = drops.get("wrong_key", 0) + 1
-            return
-        with lock:
-            if line.push(s, now):
-                latency[s.sender].append(now - s.sent)
-                seqs[s.sender].append(s.seq)
 
     try:
         with open_session(loopback(args.port, args.seed_port)) as session:
@@ -88,11 +76,11 @@ def main(argv: list[str] | None = None) -> int:
             elif args.sync_clock:
                 est = _offset_with_retry(session, args.run)
                 clock = RunClock(t0=args.t0, offset=est.offset)
+                clock_box[0] = clock
                 stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
-            subs = [session.declare_subscriber(keys.output(args.run, j), on_sample) for j in neighbours]
+            subs = [session.declare_subscriber(keys.output(args.run, j), receiver) for j in neighbours]
             token = session.liveliness().declare_token(keys.alive(args.run, args.id))
-            pub = session.declare_publisher(keys.output(args.run, args.id),
-                                            congestion_control=_block(), reliability=_reliable())
+            pub = declare_reliable_publisher(session, keys.output(args.run, args.id))
             try:
                 steps = int(round(args.duration * args.rate))
                 # a late joiner starts at the next tick, never replays the ticks it missed
@@ -124,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                     queryable.undeclare()
     finally:
         with lock:
-            report = {**stats, "drops": drops, "first_tick": first,
+            report = {**stats, "drops": dict(receiver.drops), "first_tick": first,
                       "links": {str(j): {**lines[j].counters, "latency_s": latency[j], "seqs": seqs[j],
                                          "gaps": _gaps(seqs[j])} for j in neighbours}}
         Path(args.out).write_text(json.dumps(report))
@@ -144,18 +132,6 @@ def _offset_with_retry(session, run_id: str, attempts: int = 20):
 def _gaps(seq: list[int]) -> int:
     """Sequence numbers missing between the first and the last one received."""
     return 0 if not seq else (seq[-1] - seq[0] + 1) - len(seq)
-
-
-def _block():
-    import zenoh
-
-    return zenoh.CongestionControl.BLOCK
-
-
-def _reliable():
-    import zenoh
-
-    return zenoh.Reliability.RELIABLE
 
 
 if __name__ == "__main__":

@@ -87,3 +87,10 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def declare_reliable_publisher(session: zenoh.Session, key: str):
+    """A publisher with reliable delivery and blocking congestion control: nothing is dropped
+    silently, a slow reader slows the writer."""
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     reliability=zenoh.Reliability.RELIABLE)

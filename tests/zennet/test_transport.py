@@ -74,9 +74,11 @@ def test_killed_neighbour_goes_stale_and_the_others_carry_on(tmp_path):
 def test_late_joining_neighbour(tmp_path):
     neighbours = {0: [1], 1: [0]}
     reports = run_probes(neighbours, tmp_path, rate=RATE, duration=3.0, delay={"kind": "fixed", "tau": 0.05}, join={1: 1.0})
-    assert reports[1]["first_tick"] > 150  # started about a second late, without replaying ticks
+    assert reports[1]["first_tick"] > 150  # started a second (or more, on a loaded machine) late
     link = reports[0]["links"]["1"]
-    assert link["received"] > 300 and link["seqs"][0] >= reports[1]["first_tick"]
+    # it never replays the ticks it missed, and what it published from its first tick on arrived
+    assert link["seqs"][0] >= reports[1]["first_tick"]
+    assert link["received"] >= reports[1]["published"] - 1 > 0 and link["gaps"] == 0
 
 
 GARBAGE = r"""
