@@ -26,6 +26,7 @@ import numpy as np
 
 from agents.designs import load_design
 from agents.recording import McapRecorder
+from agents.simulate import link_delay_models
 from agents.launch import load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
@@ -45,15 +46,6 @@ def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             raise ValueError("the control law uses more than the published output y = C x")
         out.append(sol.T)
     return out[0], out[1]
-
-
-def link_delay(scenario, i: int, j: int, horizon: float):
-    """tau_ij(t) of the link j -> i (per_link: an independent realisation, as in the simulator)."""
-    base = scenario.delay.model(horizon)
-    if not scenario.delay.per_link:
-        return base
-    return delay_models.per_link_models(base, [(i, j)], seed=scenario.delay.params.get("seed", scenario.run.seed)
-                                        * 1000 + i * 100 + j)[(i, j)]
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -86,8 +78,13 @@ def main(argv=None) -> int:
     interpolate = scenario.delay.interpolation == "linear"
     stale_after = scenario.delay.stale_after or 10 * period
 
+    per_link = link_delay_models(scenario, duration) if scenario.delay.per_link else None
+
     def line_for(j: int) -> DelayLine:
-        delay = delay_models.FixedDelay(fixed_tau) if fixed_tau is not None else link_delay(scenario, i, j, duration)
+        if fixed_tau is not None:  # chapter 5: the designed delay
+            delay = delay_models.FixedDelay(fixed_tau)
+        else:  # the same realisation as the reference simulator's
+            delay = per_link[(i, j)] if per_link else scenario.delay.model(duration)
         return DelayLine(delay, interpolate=interpolate, stale_after=stale_after,
                          stale_policy=scenario.delay.stale_policy,
                          loss=scenario.delay.loss if j != i else 0.0, seed=scenario.run.seed * 7919 + i * 101 + j)

@@ -34,6 +34,15 @@ def directed_links(lap: np.ndarray) -> tuple[tuple[int, int], ...]:
     return tuple((i, j) for i in range(lap.shape[0]) for j in graphs.neighbours(lap, i))
 
 
+def link_delay_models(scenario: Scenario, duration: float) -> dict:
+    """Independent realisations per directed link (i <- j) and per own delay (i, i), for per_link
+    scenarios: the one definition that the simulator and the live agents share."""
+    base = scenario.delay.model(horizon=duration)
+    n = scenario.graph.n
+    return delay_models.per_link_models(base, list(directed_links(scenario.graph.laplacian)) + [(i, i) for i in range(n)],
+                                        seed=scenario.delay.params.get("seed", scenario.run.seed))
+
+
 def delay_input(scenario: Scenario, duration: float, tau: float | None = None) -> DelayInput:
     """The [delay] section as simulator input; ``tau`` overrides it with a fixed delay."""
     if tau is not None:
@@ -43,8 +52,7 @@ def delay_input(scenario: Scenario, duration: float, tau: float | None = None) -
         return DelayInput(base.tau_min, base.tau_max, shared=base)
     links = directed_links(scenario.graph.laplacian)
     n = scenario.graph.n
-    models = delay_models.per_link_models(base, list(links) + [(i, i) for i in range(n)],
-                                          seed=scenario.delay.params.get("seed", scenario.run.seed))
+    models = link_delay_models(scenario, duration)
     link_models = [models[link] for link in links]
     own_models = [models[(i, i)] for i in range(n)]
     return DelayInput(base.tau_min, base.tau_max, links=links,
