@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.progress import Progress
-from agents.scenario import ScenarioError, load
+from agents.scenario import ScenarioError, apply_overrides, load
 from designer.delay_bounds import SoundnessError
 from designer.chapter4 import Chapter4Infeasible
 from designer.chapter5 import SearchFailed
@@ -99,12 +99,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from agents import simulate
 
     scenario = load(args.config)
+    apply_overrides(scenario, {"duration": args.duration, "tau": args.tau})  # validates them
     outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
-    if args.tau is not None and args.tau < 0:
-        raise ScenarioError("--tau: must be >= 0 s")
-    if args.duration is not None and not args.duration > 0:
-        raise ScenarioError("--duration: must be > 0 s")
     result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
                            args.duration, args.sweep_delay, not args.no_figures, progress)
     progress.clear()
@@ -144,25 +141,13 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     import time
-    from dataclasses import replace
 
     from agents.designs import load_design, run_design
     from agents.launch import launch
     from agents.verify import verify
 
-    scenario = load(args.config)
-    overrides: dict = {}
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ScenarioError("--duration: must be > 0 s")
-        scenario = replace(scenario, run=replace(scenario.run, duration=args.duration))
-        overrides["duration"] = args.duration
-    if args.tau is not None:
-        if args.tau < 0:
-            raise ScenarioError("--tau: must be >= 0 s")
-        scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed", params={"tau": args.tau},
-                                                   per_link=False))
-        overrides["tau"] = args.tau
+    overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau)) if v is not None}
+    scenario = apply_overrides(load(args.config), overrides)
     rundir = Path(args.output or f"runs/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
     doc = load_design(Path(args.design), scenario).document if args.design else run_design(scenario, progress)
@@ -203,6 +188,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench.main(args)
 
 
+def _run_parser(sub, name: str, help_text: str, default_dir: str, func) -> argparse.ArgumentParser:
+    """The arguments shared by the commands that run a scenario (simulate, launch)."""
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("config", help="scenario file (TOML)")
+    p.add_argument("-o", "--output", default=None, help=f"output directory (default {default_dir})")
+    p.add_argument("--design", default=None, help="use this design.json instead of designing")
+    p.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
+    p.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=func)
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="zennet", description="Design and emulate delayed multi-agent control.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -212,25 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log every bisection step")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_design)
-    s = sub.add_parser("simulate", help="offline reference simulation: MCAP, summary.json and figures")
-    s.add_argument("config", help="scenario file (TOML)")
-    s.add_argument("-o", "--output", default=None, help="output directory (default runs/<name>-sim-<time>)")
-    s.add_argument("--design", default=None, help="use this design.json instead of designing on the fly")
-    s.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
-    s.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
+    s = _run_parser(sub, "simulate", "offline reference simulation: MCAP, summary.json and figures",
+                    "runs/<name>-sim-<time>", cmd_simulate)
     s.add_argument("--sweep-delay", default=None, metavar="START:STOP:STEP",
                    help="cost J against fixed delays (Fig. 3.22) instead of one run")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    s.add_argument("-q", "--quiet", action="store_true")
-    s.set_defaults(func=cmd_simulate)
-    la = sub.add_parser("launch", help="run the scenario live: one process per agent over Zenoh, then verify")
-    la.add_argument("config", help="scenario file (TOML)")
-    la.add_argument("-o", "--output", default=None, help="run directory (default runs/<name>-<time>)")
-    la.add_argument("--design", default=None, help="use this design.json instead of designing")
-    la.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
-    la.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
-    la.add_argument("-q", "--quiet", action="store_true")
-    la.set_defaults(func=cmd_launch)
+    _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",
+                "runs/<name>-<time>", cmd_launch)
     rp = sub.add_parser("replay", help="verify a run directory against its design and the reference")
     rp.add_argument("run", help="run directory")
     rp.add_argument("--verify", action="store_true", help="re-execute and check the run (report.json)")

@@ -23,20 +23,11 @@ START_MARGIN = 0.5  # seconds between the barrier and t0
 
 def load_run_scenario(rundir: Path) -> Scenario:
     """The run's scenario: scenario.toml with the launch's command-line overrides applied."""
-    from dataclasses import replace
+    from agents.scenario import apply_overrides, load
 
-    from agents.scenario import load
-
-    scenario = load(rundir / "scenario.toml")
     path = rundir / "overrides.json"
-    if path.exists():
-        over = json.loads(path.read_text())
-        if "duration" in over:
-            scenario = replace(scenario, run=replace(scenario.run, duration=float(over["duration"])))
-        if "tau" in over:
-            scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed",
-                                                       params={"tau": float(over["tau"])}, per_link=False))
-    return scenario
+    overrides = json.loads(path.read_text()) if path.exists() else {}
+    return apply_overrides(load(rundir / "scenario.toml"), overrides)
 
 
 def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: dict | None = None,

@@ -626,6 +626,22 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
                     _run(doc, graph.n, agent.A.shape[0]), text, base, _network(doc, base))
 
 
+def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
+    """Command-line overrides: ``duration`` (s) and ``tau`` (a fixed delay on every link, s)."""
+    from dataclasses import replace
+
+    if overrides.get("duration") is not None:
+        if not overrides["duration"] > 0:
+            raise ScenarioError("--duration: must be > 0 s")
+        scenario = replace(scenario, run=replace(scenario.run, duration=float(overrides["duration"])))
+    if overrides.get("tau") is not None:
+        if overrides["tau"] < 0:
+            raise ScenarioError("--tau: must be >= 0 s")
+        scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed",
+                                                   params={"tau": float(overrides["tau"])}, per_link=False))
+    return scenario
+
+
 def load(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     p = Path(path)

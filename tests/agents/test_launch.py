@@ -50,11 +50,10 @@ def test_excess_delay_does_not_converge_and_the_report_says_so(tmp_path, ring_de
 
 
 def test_agent_process_exits_within_a_second_of_sigterm(tmp_path, ring_design):
-    import signal
     import subprocess
     import sys
-    import time
 
+    from tests.processes import seconds_to_exit_after_sigterm
     from zennet.session import free_port
 
     (tmp_path / "scenario.toml").write_text(CONFIG.read_text())
@@ -62,11 +61,7 @@ def test_agent_process_exits_within_a_second_of_sigterm(tmp_path, ring_design):
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "agents.agent", "--rundir", str(tmp_path), "--id", "0",
                              "--port", str(port), "--seed-port", str(port), "--run-id", "t"], cwd=ROOT)
-    time.sleep(4.0)  # up, subscribed, waiting for the launcher's start
-    start = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=10)
-    elapsed = time.monotonic() - start
+    elapsed = seconds_to_exit_after_sigterm(proc, settle=4.0)  # up, subscribed, waiting for the start
     report_line(f"agent exit after SIGTERM: {elapsed * 1e3:.0f} ms")
     assert elapsed < 1.0
     assert json.loads((tmp_path / "agent-0.json").read_text())["ticks"] == 0  # its report was still written

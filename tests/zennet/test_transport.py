@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import report_line
+from tests.processes import seconds_to_exit_after_sigterm
 from zennet.probe import run_probes
 
 RATE = 200.0
@@ -141,11 +142,7 @@ def test_probe_exits_within_a_second_of_sigterm(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "zennet.probe", "--run", "s", "--id", "0", "--port", str(port),
                              "--seed-port", str(port), "--neighbours", "1", "--duration", "60",
                              "--t0", repr(time.monotonic() + 0.5), "--out", str(out)])
-    time.sleep(3.0)
-    start = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=10)
-    elapsed = time.monotonic() - start
+    elapsed = seconds_to_exit_after_sigterm(proc, settle=3.0)
     report_line(f"probe exit after SIGTERM: {elapsed * 1e3:.0f} ms")
     assert elapsed < 1.0
     assert json.loads(out.read_text())["published"] > 100  # its report was written on the way out
