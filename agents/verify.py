@@ -97,9 +97,12 @@ def verify(rundir: Path) -> dict:
             if k + 1 < len(t):
                 x_re = plant.step(x[k], u[k], t[k + 1] - t[k])
                 dx_max = max(dx_max, float(np.max(np.abs(x_re - x[k + 1])) / max(1.0, np.max(np.abs(x[k])))))
-    for i in logs:
-        report = json.loads((rundir / f"agent-{i}.json").read_text()) if (rundir / f"agent-{i}.json").exists() else {}
-        lost += sum(link.get("lost", 0) for link in report.get("links", {}).values())
+    late_ticks = 0
+    for i in logs:  # the agents' own counters
+        path = rundir / f"agent-{i}.json"
+        counters = json.loads(path.read_text()) if path.exists() else {}
+        lost += sum(link.get("lost", 0) for link in counters.get("links", {}).values())
+        late_ticks += counters.get("late_ticks", 0)
     err = np.array(errors) * 1e3 if errors else np.zeros(1)
     # 5. fidelity against the reference simulator (same scenario, same delay schedule)
     traj = sim.run(scenario, design, relative=True)
@@ -119,11 +122,6 @@ def verify(rundir: Path) -> dict:
         targets = design.targets
         summary = metrics.summary(tt, xx, uu, scenario.design.Q1, scenario.design.Q2, scenario.design.R,
                                   scenario.graph.laplacian, pos, None if targets is None else targets[:, pos])
-    late_ticks = 0
-    for i in logs:
-        f = rundir / f"agent-{i}.json"
-        if f.exists():
-            late_ticks += json.loads(f.read_text()).get("late_ticks", 0)
     checks = {
         "control_law": du_max <= 1e-9 * max(1.0, float(np.max(np.abs(np.concatenate([log["u"].ravel() for log in logs.values()]))))) if logs else False,
         "plant": dx_max <= 1e-9,

@@ -108,7 +108,8 @@ class Proposition531:
 def exact_decay_rate(plant: OutputPlant, eigenvalues: tuple[float, ...], k1: float, k2: float,
                      tau: float) -> float:
     """-(spectral abscissa) over all modes at the fixed delay tau: the true decay rate."""
-    ix = np.ix_(plant.axis(), plant.axis())
+    axis = plant.axis()
+    ix = np.ix_(axis, axis)
     worst = -math.inf
     for lam in set(eigenvalues):
         a0, a1 = plant.mode(k1, k2, lam)
@@ -119,7 +120,8 @@ def exact_decay_rate(plant: OutputPlant, eigenvalues: tuple[float, ...], k1: flo
 def stable_tau_interval(plant: OutputPlant, eigenvalues: tuple[float, ...], k1: float, k2: float,
                         tau: float, tau_cap: float) -> tuple[float, float] | None:
     """The interval of fixed delays around ``tau`` on which every mode is stable (within [0, tau_cap])."""
-    ix = np.ix_(plant.axis(), plant.axis())
+    axis = plant.axis()
+    ix = np.ix_(axis, axis)
     lo, hi = 0.0, tau_cap
     for lam in set(eigenvalues):
         a0, a1 = plant.mode(k1, k2, lam)
