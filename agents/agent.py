@@ -10,7 +10,9 @@ delayed outputs through delay lines and its own from its own history, computes
 ((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C), and integrates its plant exactly (zero-order
 hold) over the real elapsed time to the next tick (an overrun is counted and integrated over).
 Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
-target, value) and the tick timing.
+target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
+stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
+delay ages) for the recorder's live Rerun view, which no control law reads.
 """
 
 from __future__ import annotations
@@ -114,10 +116,15 @@ def main(argv=None) -> int:
 
     net = scenario.network.session_config(args.port, args.seed_port)
     stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0}
+    phase = scenario.run.phase(i, scenario.graph.n)
+    every = telemetry_every(rate)
+    pos = list(scenario.agent.positions)
+    cpu0 = time.process_time()
     with open_session(net) as session:
         start_sub = session.declare_subscriber(keys.start(run), on_start)
         subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
         pub = declare_reliable_publisher(session, keys.output(run, i))
+        tele = session.declare_publisher(keys.telemetry(run, i))
         token = session.liveliness().declare_token(keys.alive(run, i))
         recorder = None
         try:
@@ -132,7 +139,7 @@ def main(argv=None) -> int:
             t_prev = 0.0
             u = np.zeros(b.shape[1])
             for k in range(steps + 1):
-                deadline = k * period
+                deadline = k * period + phase
                 wait = clock.to_local(deadline) - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
@@ -170,6 +177,10 @@ def main(argv=None) -> int:
                 recorder.tick(i, k, t, x, u, z, used,
                               timing={"deadline": deadline, "wake": wake, "late": bool(late)})
                 stats["ticks"] += 1
+                if k % every == 0:
+                    ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
+                    tele.put(json.dumps({"agent": i, "k": k, "t": t, "p": x[pos].tolist(), "u": u.tolist(),
+                                         "ages": ages, "late_ticks": stats["late_ticks"]}).encode())
         finally:
             if recorder is not None:
                 recorder.close()
@@ -177,11 +188,18 @@ def main(argv=None) -> int:
                 s.undeclare()
             start_sub.undeclare()
             pub.undeclare()
+            tele.undeclare()
             token.undeclare()
+            stats["cpu_seconds"] = time.process_time() - cpu0
             report = {"id": i, **stats, "drops": dict(receiver.drops),
                       "links": {str(j): dict(lines[j].counters) for j in neighbours}}
             (rundir / f"agent-{i}.json").write_text(json.dumps(report))
     return 0
+
+
+def telemetry_every(rate_hz: float, view_hz: float = 50.0) -> int:
+    """Ticks between telemetry messages: about ``view_hz`` of them per second."""
+    return max(1, int(round(rate_hz / view_hz)))
 
 
 def _or_history(got: Used, t: float, y0: tuple[float, ...]) -> Used:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.launch import LaunchError
 from agents.progress import Progress
 from agents.scenario import ScenarioError, apply_overrides, load
 from designer.delay_bounds import SoundnessError
@@ -139,47 +140,136 @@ def cmd_router(args: argparse.Namespace) -> int:
     return 0
 
 
+def _agent_list(text: str | None, n: int) -> tuple[int, ...] | None:
+    if text is None:
+        return None
+    try:
+        ids = tuple(sorted({int(v) for v in text.split(",") if v.strip()}))
+    except ValueError as exc:
+        raise ScenarioError(f"--only-agents: give agent ids like 0,1,2, got {text!r}") from exc
+    if not ids or ids[0] < 0 or ids[-1] >= n:
+        raise ScenarioError(f"--only-agents: ids must be in 0..{n - 1}, got {text!r}")
+    return ids
+
+
 def cmd_launch(args: argparse.Namespace) -> int:
     import time
 
+    from agents import rerun_view
     from agents.designs import load_design, run_design
-    from agents.launch import launch
+    from agents.launch import LaunchOptions, launch
     from agents.verify import verify
 
-    overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau)) if v is not None}
+    overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau), ("agents", args.agents),
+                                   ("connect", args.network)) if v is not None}
     scenario = apply_overrides(load(args.config), overrides)
+    try:
+        rerun_view.parse_mode(args.rerun)
+    except rerun_view.RerunModeError as exc:
+        raise ScenarioError(str(exc)) from exc
+    only = _agent_list(args.only_agents, scenario.graph.n)
+    if (only is not None or args.join) and not args.run_id:
+        raise ScenarioError("--run-id: runs split across launchers need the same --run-id on each")
     rundir = Path(args.output or f"runs/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
     doc = load_design(Path(args.design), scenario).document if args.design else run_design(scenario, progress)
-    info = launch(scenario, rundir, doc, progress, overrides)
+    opts = LaunchOptions(rerun=args.rerun, only_agents=only, join=args.join, run_id=args.run_id)
+    info = launch(scenario, rundir, doc, progress, overrides, opts)
     progress.clear()
+    (rundir / "launch.json").write_text(json.dumps(info, indent=2) + "\n")
+    if args.join or (only is not None and len(only) < scenario.graph.n):
+        print(f"wrote {rundir} (agents {list(info['local_agents'])}; verify where all agent-*.mcap files are, "
+              "with zennet replay RUN --verify)")
+        return 0 if not info["died"] and not info["interrupted"] else 1
     report = {**verify(rundir), "launch": info}
     (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     if not args.quiet:
-        d = report["delay_error_ms"]
-        rows = [("converged", report["converged"]), ("settling time [s]", _fmt(report["settling_time"], 3)),
-                ("cost J", _fmt(report["cost"], 2)),
-                ("delay error p50/p99/max [ms]", f"{d['p50']:.3f} / {d['p99']:.3f} / {d['max']:.3f}"),
-                ("late ticks", report["late_ticks"]), ("lost samples", report["lost_samples"]),
-                ("fidelity (max deviation / spread)", _fmt(report["fidelity_deviation"])),
-                ("verified", report["verified"])]
-        print(_table_text(rows))
+        print(_report_table(report))
         print(f"wrote {rundir}")
+    if info["interrupted"]:
+        return 130
     return 0 if report["verified"] else 1
+
+
+def _report_table(report: dict) -> str:
+    d = report["delay_error_ms"]
+    rows = [("converged", report["converged"]), ("settling time [s]", _fmt(report["settling_time"], 3)),
+            ("cost J", _fmt(report["cost"], 2)),
+            ("delay error p50/p99/max [ms]", f"{d['p50']:.3f} / {d['p99']:.3f} / {d['max']:.3f}"),
+            ("late ticks", report["late_ticks"]), ("lost samples", report["lost_samples"]),
+            ("fidelity (max deviation / spread)", _fmt(report["fidelity_deviation"]))]
+    for i, loss in report["losses"].items():
+        rows.append((f"agent {i} incomplete", f"{loss['ticks_logged']}/{loss['ticks_expected']} ticks, file "
+                                              f"{loss['file']}"))
+    failed = [k for k, ok in report["checks"].items() if not ok]
+    rows.append(("verified", report["verified"] if not failed else f"False (failed: {', '.join(failed)})"))
+    return _table_text(rows)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from agents.verify import verify
+    from agents import rerun_view
 
     rundir = Path(args.run)
-    if not (rundir / "scenario.toml").exists():
-        raise ScenarioError(f"{rundir}: not a run directory (no scenario.toml)")
-    if not args.verify:
-        raise ScenarioError("replay: only --verify is available in this version")
-    report = verify(rundir)
-    (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(json.dumps(report["checks"]), "verified" if report["verified"] else "NOT verified")
-    return 0 if report["verified"] else 1
+    if not rundir.is_dir():
+        raise ScenarioError(f"{rundir}: not a run directory")
+    if not args.verify and args.rerun is None:
+        raise ScenarioError("replay: say what to do: --verify, --rerun save|spawn|connect=URL, or both")
+    code = 0
+    if args.rerun is not None:
+        try:
+            mode = rerun_view.parse_mode(args.rerun)
+        except rerun_view.RerunModeError as exc:
+            raise ScenarioError(str(exc)) from exc
+        out = Path(args.output) if args.output else rundir / "replay.rrd"
+        rows = replay_to_rerun(rundir, mode, out)
+        print(f"replayed {len(rows)} entities ({sum(rows.values())} rows) to {out if mode.kind != 'off' else 'nowhere'}")
+    if args.verify:
+        from agents.verify import verify
+
+        if not (rundir / "scenario.toml").exists():
+            raise ScenarioError(f"{rundir}: --verify needs a live run directory (no scenario.toml)")
+        report = verify(rundir)
+        launch_info = rundir / "launch.json"
+        if launch_info.exists():
+            report["launch"] = json.loads(launch_info.read_text())
+        (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        print(_report_table(report))
+        code = 0 if report["verified"] else 1
+    return code
+
+
+def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
+    """Every layout-1 MCAP of a run directory (live agent-<i>.mcap or simulated trajectory.mcap)
+    sent to Rerun as columns; returns rows per entity."""
+    from dataclasses import replace as _replace
+
+    from agents import rerun_view
+    from agents.recording import read_run
+    from agents.scenario import parse
+
+    files = sorted(rundir.glob("agent-*.mcap")) or sorted(rundir.glob("trajectory.mcap"))
+    if not files:
+        raise ScenarioError(f"{rundir}: no agent-*.mcap or trajectory.mcap to replay")
+    records = [read_run(f) for f in files]
+    meta = records[0].metadata
+    if not meta:
+        raise ScenarioError(f"{files[0]}: not a zennet MCAP (no zennet.run metadata)")
+    try:
+        scenario = parse(meta["scenario"], origin=str(files[0]))
+    except ScenarioError as exc:
+        raise ScenarioError(f"{files[0]}: its recorded scenario no longer loads ({exc})") from exc
+    merged = records[0]
+    for r in records[1:]:
+        merged = _replace(merged, **{k: {**getattr(merged, k), **getattr(r, k)}
+                                      for k in ("t", "x", "u", "z", "used", "timing")})
+    rec = rerun_view.open_stream(mode, out, f"{meta.get('run_id', rundir.name)}-replay")
+    if rec is None:
+        return {}
+    rerun_view.log_design(rec, json.loads(meta.get("design") or "{}"))
+    rows = rerun_view.send_record(rec, merged, scenario.agent.positions)
+    rec.flush()
+    rec.disconnect()
+    return rows
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -215,11 +305,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep-delay", default=None, metavar="START:STOP:STEP",
                    help="cost J against fixed delays (Fig. 3.22) instead of one run")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",
-                "runs/<name>-<time>", cmd_launch)
-    rp = sub.add_parser("replay", help="verify a run directory against its design and the reference")
-    rp.add_argument("run", help="run directory")
+    la = _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",
+                     "runs/<name>-<time>", cmd_launch)
+    la.add_argument("--agents", type=int, default=None, help="override graph.n (named topologies, random initial states)")
+    la.add_argument("--rerun", default="save", metavar="MODE",
+                    help="live view: save (run.rrd, default), spawn (local viewer), connect=URL, off")
+    la.add_argument("--only-agents", default=None, metavar="IDS",
+                    help="run only these agents here, e.g. 0,1 (the rest on other machines)")
+    la.add_argument("--join", action="store_true", help="another launcher publishes t0 and records the wire")
+    la.add_argument("--run-id", default=None, help="the run's id, the same on every launcher of a split run")
+    la.add_argument("--network", default=None, metavar="ENDPOINT",
+                    help="connect every process as a client to this Zenoh router, e.g. tcp/192.0.2.1:7447")
+    rp = sub.add_parser("replay", help="verify a run directory, or send its MCAP files to Rerun")
+    rp.add_argument("run", help="run directory (zennet launch or zennet simulate)")
     rp.add_argument("--verify", action="store_true", help="re-execute and check the run (report.json)")
+    rp.add_argument("--rerun", default=None, metavar="MODE", help="save (RUN/replay.rrd), spawn or connect=URL")
+    rp.add_argument("-o", "--output", default=None, help="the .rrd file for --rerun save (default RUN/replay.rrd)")
     rp.set_defaults(func=cmd_replay)
     r = sub.add_parser("router", help="run a Zenoh router for setups across hosts and subnets")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",
@@ -228,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--config", default=None, help="a raw Zenoh config file (JSON5) instead")
     r.set_defaults(func=cmd_router)
     b = sub.add_parser("bench", help="benchmarks, printed as a table and written as JSON")
-    b.add_argument("suite", choices=["designer", "network"], help="which benchmark")
+    b.add_argument("suite", choices=["designer", "network", "emulation"], help="which benchmark")
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
     b.set_defaults(func=cmd_bench)
@@ -248,6 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     except SimulationError as exc:
         print(f"zennet: simulation failed: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except LaunchError as exc:
+        print(f"zennet: launch failed: {exc}", file=sys.stderr)
+        return 1
     except SoundnessError as exc:
         print(f"zennet: internal error (please report): {exc}", file=sys.stderr)
         return 3

@@ -1,9 +1,15 @@
 """``zennet launch``: start the agent processes of a scenario, barrier, t0, wait, verify.
 
-The launcher writes the run directory (scenario.toml, design.json), starts one ``agents.agent``
-process per agent (never forked after Zenoh is open: plain subprocesses), joins the mesh itself,
-waits until every agent's liveliness token is visible (cold starts of many processes on two cores
-take seconds), then publishes t0 a little in the future and waits for the agents to finish.
+The launcher writes the run directory (scenario.toml, overrides.json, design.json), starts one
+``agents.agent`` process per local agent and the recorder (plain subprocesses, never forked after
+Zenoh is open), joins the mesh itself, waits until every agent's liveliness token (and the
+recorder's) is visible (cold starts of many processes on two cores take seconds), then publishes
+t0 a little in the future and waits for the agents to finish, showing progress (alive, run time,
+late ticks). An agent that dies mid-run is noted (exit code, run time) and the others go on.
+Ctrl-C or SIGTERM stops every process cleanly; their files stay readable.
+
+Across machines (``--only-agents``): every launcher starts its own agents and waits for all N;
+the primary one (the one that runs the recorder) publishes t0, the others (``join``) wait for it.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from agents.scenario import Scenario
@@ -19,6 +26,11 @@ from zennet import keys
 from zennet.session import free_port, install_signal_handlers, open_session
 
 START_MARGIN = 0.5  # seconds between the barrier and t0
+STOP_GRACE = 5.0  # seconds an agent has to exit after SIGTERM
+
+
+class LaunchError(RuntimeError):
+    """The run could not start or finish (names the log to read)."""
 
 
 def load_run_scenario(rundir: Path) -> Scenario:
@@ -30,62 +42,156 @@ def load_run_scenario(rundir: Path) -> Scenario:
     return apply_overrides(load(rundir / "scenario.toml"), overrides)
 
 
+@dataclass(frozen=True)
+class LaunchOptions:
+    rerun: str = "save"  # the recorder's Rerun sink: off | save | spawn | connect=URL
+    only_agents: tuple[int, ...] | None = None  # None: all agents on this machine
+    join: bool = False  # another launcher publishes t0 (and runs the recorder)
+    run_id: str | None = None  # required across machines: the same on every launcher
+    barrier_timeout: float = 60.0
+    recorder: bool = True
+    env: dict = field(default_factory=dict)
+
+
+def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
+    import os
+
+    return subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.DEVNULL, stderr=open(log, "w"),
+                            env={**os.environ, **env} if env else None)
+
+
 def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: dict | None = None,
-           barrier_timeout: float = 60.0) -> dict:
+           options: LaunchOptions | None = None) -> dict:
+    opts = options or LaunchOptions()
     install_signal_handlers()
     rundir.mkdir(parents=True, exist_ok=True)
     (rundir / "scenario.toml").write_text(scenario.source)
     (rundir / "overrides.json").write_text(json.dumps(overrides or {}) + "\n")
     (rundir / "design.json").write_text(json.dumps(design_doc, indent=2) + "\n")
-    run_id = rundir.name.replace(".", "_")
+    run_id = opts.run_id or rundir.name.replace(".", "_")
     n = scenario.graph.n
+    local = list(range(n)) if opts.only_agents is None else list(opts.only_agents)
     seed_port = free_port()
     procs: dict[int, subprocess.Popen] = {}
-    info = {"run_id": run_id, "agents": n, "exit_codes": {}}
-    with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
+    info: dict = {"run_id": run_id, "agents": n, "local_agents": local, "exit_codes": {}, "died": {},
+                  "interrupted": False}
+    late: dict[int, int] = {}
+    t0_box: list[float] = []
+
+    def on_telemetry(sample) -> None:
         try:
-            for i in range(n):
-                procs[i] = subprocess.Popen(
-                    [sys.executable, "-m", "agents.agent", "--rundir", str(rundir), "--id", str(i),
-                     "--port", str(free_port()), "--seed-port", str(seed_port), "--run-id", run_id],
-                    stdout=subprocess.DEVNULL, stderr=open(rundir / f"agent-{i}.log", "w"))
-            start = time.monotonic()
-            alive: set[int] = set()
-            while len(alive) < n:
-                if time.monotonic() - start > barrier_timeout:
-                    raise TimeoutError(f"only {len(alive)}/{n} agents came alive within {barrier_timeout} s "
-                                       f"(see {rundir}/agent-*.log)")
-                for reply in session.liveliness().get(keys.all_alive(run_id), timeout=0.5):
-                    if reply.ok is not None:
-                        alive.add(int(str(reply.ok.key_expr).rsplit("/", 1)[-1]))
-                dead = [i for i, p in procs.items() if p.poll() is not None]
-                if dead:
-                    raise RuntimeError(f"agent(s) {dead} exited during start-up (see {rundir}/agent-*.log)")
-                say(f"  agents alive: {len(alive)}/{n}")
-            info["barrier_seconds"] = time.monotonic() - start
-            t0 = time.monotonic() + START_MARGIN
+            doc = json.loads(sample.payload.to_bytes())
+            late[int(doc["agent"])] = int(doc["late_ticks"])
+        except (ValueError, KeyError, TypeError):
+            pass
+
+    def on_start(sample) -> None:
+        try:
+            t0_box.append(float(json.loads(sample.payload.to_bytes())["t0"]))
+        except (ValueError, KeyError, TypeError):
+            pass
+
+    recorder = None
+    with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
+        token = None
+        subs = [session.declare_subscriber(keys.all_telemetry(run_id), on_telemetry)]
+        try:
+            if opts.join:
+                subs.append(session.declare_subscriber(keys.start(run_id), on_start))
+            for i in local:
+                procs[i] = _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
+                                   "--seed-port", str(seed_port), "--run-id", run_id], rundir / f"agent-{i}.log", opts.env)
+            if opts.recorder and not opts.join:
+                recorder = _spawn(["agents.recorder", "--rundir", str(rundir), "--port", str(free_port()),
+                                   "--seed-port", str(seed_port), "--run-id", run_id, "--rerun", opts.rerun],
+                                  rundir / "recorder.log", opts.env)
+            info["barrier_seconds"] = _barrier(session, run_id, n, procs, recorder, rundir, opts, say)
+            if opts.join:
+                say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; waiting for t0 from the primary launcher")
+                give_up = time.monotonic() + opts.barrier_timeout
+                while not t0_box:
+                    if time.monotonic() > give_up:
+                        raise LaunchError(f"no t0 from the primary launcher within {opts.barrier_timeout} s")
+                    time.sleep(0.05)
+                t0 = t0_box[0]
+            else:
+                token = session.liveliness().declare_token(keys.launcher_alive(run_id))
+                t0 = time.monotonic() + START_MARGIN
+                payload = json.dumps({"t0": t0}).encode()
+                for _ in range(5):  # repeated: a subscriber that matched late still gets it
+                    session.put(keys.start(run_id), payload)
+                    time.sleep(0.05)
+                say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; t0 in {START_MARGIN} s")
             info["t0_monotonic"] = t0
-            payload = json.dumps({"t0": t0}).encode()
-            for _ in range(5):  # repeated: a subscriber that matched late still gets it
-                session.put(keys.start(run_id), payload)
-                time.sleep(0.05)
-            say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; t0 in {START_MARGIN} s")
-            end = t0 + scenario.run.duration
-            while any(p.poll() is None for p in procs.values()):
-                remaining = end - time.monotonic()
-                say(f"  run time {max(0.0, min(scenario.run.duration, time.monotonic() - t0)):.1f}"
-                    f"/{scenario.run.duration:g} s")
-                if remaining < -30.0:
-                    raise TimeoutError("agents did not finish 30 s after the run's end")
-                time.sleep(0.5)
+            _wait(procs, t0, scenario.run.duration, late, info, say)
+        except SystemExit:
+            info["interrupted"] = True
+            say("interrupted: stopping every process (their files are kept)")
         finally:
-            for p in procs.values():
-                if p.poll() is None:
-                    p.terminate()
-            for i, p in procs.items():
-                try:
-                    info["exit_codes"][i] = p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    info["exit_codes"][i] = p.wait()
+            _stop(procs.values(), info, procs)
+            if recorder is not None:
+                _stop([recorder], {"exit_codes": {}}, {"recorder": recorder})
+                info["recorder_exit_code"] = recorder.returncode
+            for s in subs:
+                s.undeclare()
+            if token is not None:
+                token.undeclare()
     return info
+
+
+def _barrier(session, run_id: str, n: int, procs: dict, recorder, rundir: Path, opts: LaunchOptions, say) -> float:
+    start = time.monotonic()
+    alive: set[int] = set()
+    recorder_up = recorder is None
+    while len(alive) < n or not recorder_up:
+        if time.monotonic() - start > opts.barrier_timeout:
+            raise LaunchError(f"only {len(alive)}/{n} agents came alive within {opts.barrier_timeout} s "
+                               f"(see {rundir}/agent-*.log)")
+        for reply in session.liveliness().get(keys.all_alive(run_id), timeout=0.5):
+            if reply.ok is not None:
+                alive.add(int(str(reply.ok.key_expr).rsplit("/", 1)[-1]))
+        if not recorder_up:
+            recorder_up = any(r.ok is not None for r in session.liveliness().get(keys.recorder_alive(run_id),
+                                                                                timeout=0.5))
+        dead = [i for i, p in procs.items() if p.poll() is not None]
+        if dead:
+            raise LaunchError(f"agent(s) {dead} exited during start-up (see {rundir}/agent-*.log)")
+        if recorder is not None and recorder.poll() is not None:
+            raise LaunchError(f"the recorder exited during start-up (see {rundir}/recorder.log)")
+        say(f"  agents alive: {len(alive)}/{n}" + ("" if recorder_up else ", waiting for the recorder"))
+    return time.monotonic() - start
+
+
+def _wait(procs: dict, t0: float, duration: float, late: dict, info: dict, say) -> None:
+    """Until every local agent has exited; deaths mid-run are noted, the others go on."""
+    end = t0 + duration
+    while any(p.poll() is None for p in procs.values()):
+        now = time.monotonic()
+        for i, p in procs.items():
+            code = p.poll()
+            if code is not None and i not in info["died"] and code != 0:
+                info["died"][i] = {"exit_code": code, "run_time": now - t0}
+                say(f"agent {i} died (exit code {code}) at run time {now - t0:.2f} s; the others go on")
+        alive = sum(p.poll() is None for p in procs.values())
+        say(f"  run time {max(0.0, min(duration, now - t0)):.1f}/{duration:g} s, agents running {alive}/{len(procs)}, "
+            f"late ticks {sum(late.values())}")
+        if now > end + 30.0:
+            raise LaunchError("agents did not finish 30 s after the run's end")
+        time.sleep(0.25)
+    for i, p in procs.items():
+        if p.returncode not in (0, None) and i not in info["died"]:
+            info["died"][i] = {"exit_code": p.returncode, "run_time": None}
+
+
+def _stop(procs, info: dict, named: dict) -> None:
+    """SIGTERM what still runs, SIGKILL after ``STOP_GRACE``; exit codes into info."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for key, p in named.items():
+        try:
+            info["exit_codes"][key] = p.wait(timeout=STOP_GRACE)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            info["exit_codes"][key] = p.wait()
+

@@ -10,6 +10,10 @@ Layout version 1 (JSON messages described by JSON Schema, readable by Foxglove a
   each neighbour j the sample used (sender, seq - null for the offline simulator, which
   interpolates - sample_time, age = t - sample_time, target = the scheduled delay), and for live
   runs ``timing`` (deadline, wake, late).
+- ``wire.mcap`` (the recorder's view of a live run): topic ``/wire/agent/<j>/y`` (schema
+  ``zennet.WireSample``), every output sample as received, with its payload (the exact bytes sent,
+  as text), the sender's stamp (publish time) and the receive time on the recorder's run clock;
+  topic ``/events`` (schema ``zennet.Event``): agents appearing and disappearing (liveliness).
 
 Log and publish times are the run clock in nanoseconds (t = 0 at the start barrier). Chunks are
 small (64 KiB) and schemas are registered before the first message, so a killed writer loses at
@@ -54,16 +58,43 @@ SCHEMAS = {
 }
 
 
+WIRE_SAMPLE = {
+    "title": "zennet.WireSample", "type": "object",
+    "properties": {"key": {"type": "string"}, "sender": {"type": "integer"}, "seq": {"type": "integer"},
+                   "t": {"type": "number"}, "stamp": {"type": "number"}, "receive": {"type": "number"},
+                   "payload": {"type": "string"}},
+    "required": ["key", "sender", "seq", "t", "stamp", "receive", "payload"],
+}
+EVENT = {
+    "title": "zennet.Event", "type": "object",
+    "properties": {"t": {"type": "number"}, "kind": {"type": "string"}, "agent": {"type": ["integer", "null"]},
+                   "detail": {"type": "string"}},
+    "required": ["t", "kind"],
+}
+SCHEMAS["zennet.WireSample"] = WIRE_SAMPLE
+SCHEMAS["zennet.Event"] = EVENT
+
+
 def tick_topic(agent: int) -> str:
     return f"/agent/{agent}/tick"
 
 
-class McapRecorder:
-    """Writes the layout above; use as a context manager so the file is always finished."""
+def wire_topic(sender: int) -> str:
+    """The wire view of sender's output samples as the recorder received them."""
+    return f"/wire/agent/{sender}/y"
+
+
+EVENTS_TOPIC = "/events"
+
+
+class McapFile:
+    """One layout-1 file: the ``zennet.run`` metadata first, then JSON messages on registered
+    topics. Schemas and channels are registered up front, chunks are small (a killed writer loses
+    at most the last one); use as a context manager so the file is always finished."""
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
-                 scenario: str = "", design: dict | None = None, versions: dict | None = None,
-                 clock: str = "simulation time, seconds from t = 0") -> None:
+                 topics: dict[str, str], scenario: str = "", design: dict | None = None,
+                 versions: dict | None = None, clock: str = "simulation time, seconds from t = 0") -> None:
         self.path = Path(path)
         self._stream = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
@@ -72,27 +103,24 @@ class McapRecorder:
         self._writer.add_metadata("zennet.run", {
             "layout_version": str(LAYOUT_VERSION), "kind": kind, "run_id": run_id,
             "agents": json.dumps(self.agents), "scenario": scenario,
-            "design": json.dumps(design or {}), "versions": json.dumps(versions or {}), "clock": clock})
-        schema_id = self._writer.register_schema("zennet.AgentTick", "jsonschema",
-                                                 json.dumps(SCHEMAS["zennet.AgentTick"]).encode())
-        self._channel = {i: self._writer.register_channel(tick_topic(i), "json", schema_id) for i in self.agents}
+            "design": json.dumps(design or {}), "versions": json.dumps(versions or _versions()), "clock": clock})
+        schema_ids = {name: self._writer.register_schema(name, "jsonschema", json.dumps(SCHEMAS[name]).encode())
+                      for name in sorted(set(topics.values()))}
+        self._channel = {topic: self._writer.register_channel(topic, "json", schema_ids[schema])
+                         for topic, schema in topics.items()}
         self._closed = False
 
-    def __enter__(self) -> "McapRecorder":
+    def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def tick(self, agent: int, tick: int, t: float, x, u, z, used: list[dict],
-             timing: dict | None = None) -> None:
-        """One control tick of one agent (x, u, z as sequences of floats)."""
-        doc = {"v": LAYOUT_VERSION, "agent": agent, "tick": tick, "t": t, "x": _floats(x), "u": _floats(u),
-               "z": _floats(z), "used": used}
-        if timing is not None:
-            doc["timing"] = timing
+    def write(self, topic: str, doc: dict, t: float, sequence: int = 0, publish_t: float | None = None) -> None:
+        """One JSON message; log time t (run clock, s), publish time ``publish_t`` (default t)."""
         ns = int(round(t * 1e9))
-        self._writer.add_message(self._channel[agent], log_time=ns, publish_time=ns, sequence=tick,
+        pub = ns if publish_t is None else int(round(publish_t * 1e9))
+        self._writer.add_message(self._channel[topic], log_time=ns, publish_time=pub, sequence=sequence,
                                  data=json.dumps(doc, separators=(",", ":")).encode())
 
     def close(self) -> None:
@@ -102,9 +130,43 @@ class McapRecorder:
             self._stream.close()
 
 
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("zennet", "numpy", "scipy", "cvxpy", "clarabel", "eclipse-zenoh", "mcap", "rerun-sdk"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+class McapRecorder(McapFile):
+    """The agents' ticks (one topic per agent); ``zennet simulate`` and live agents both use it."""
+
+    def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
+                 scenario: str = "", design: dict | None = None, versions: dict | None = None,
+                 clock: str = "simulation time, seconds from t = 0") -> None:
+        agents = list(agents)
+        super().__init__(path, kind, run_id, agents, {tick_topic(i): "zennet.AgentTick" for i in agents},
+                         scenario, design, versions, clock)
+
+    def tick(self, agent: int, tick: int, t: float, x, u, z, used: list[dict],
+             timing: dict | None = None) -> None:
+        """One control tick of one agent (x, u, z as sequences of floats)."""
+        doc = {"v": LAYOUT_VERSION, "agent": agent, "tick": tick, "t": t, "x": _floats(x), "u": _floats(u),
+               "z": _floats(z), "used": used}
+        if timing is not None:
+            doc["timing"] = timing
+        self.write(tick_topic(agent), doc, t, sequence=tick)
+
+
 @dataclass(frozen=True)
 class RunRecord:
-    """What a layout-1 file holds, per agent: arrays t, x, u, z and the list of samples used per tick."""
+    """What a layout-1 file holds, per agent: arrays t, x, u, z and the list of samples used per tick.
+    ``recovered`` is True when the file was cut short (a killed writer) and read up to its last
+    complete chunk."""
 
     metadata: dict[str, str]
     t: dict[int, np.ndarray]
@@ -112,26 +174,71 @@ class RunRecord:
     u: dict[int, np.ndarray]
     z: dict[int, np.ndarray]
     used: dict[int, list[dict]]
+    timing: dict[int, list[dict | None]]
+    recovered: bool = False
 
 
 def _floats(v) -> list[float]:
     return v.tolist() if isinstance(v, np.ndarray) else [float(e) for e in v]
 
 
-def read_run(path: str | Path) -> RunRecord:
-    """Read a layout-1 MCAP file (every agent in it)."""
-    ticks: dict[int, list[dict]] = {}
+def read_messages(path: str | Path) -> tuple[dict[str, str], list[tuple[str, str, dict]], bool]:
+    """(the ``zennet.run`` metadata, [(schema name, topic, message)] in log-time order, recovered).
+
+    A finished file is read through its index. A file without a valid end (the writer was killed)
+    is read record by record with the mcap library's stream reader up to the last complete record;
+    ``recovered`` is then True."""
     meta: dict[str, str] = {}
+    out: list[tuple[int, str, str, dict]] = []
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            for rec in reader.iter_metadata():
+                if rec.name == "zennet.run":
+                    meta = dict(rec.metadata)
+            for schema, channel, message in reader.iter_messages(log_time_order=True):
+                if schema is not None and schema.name in SCHEMAS:
+                    out.append((message.log_time, schema.name, channel.topic, json.loads(message.data)))
+        return meta, [m[1:] for m in out], False
+    except Exception:  # noqa: BLE001 - any damage: fall back to the record-by-record reader
+        pass
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    meta, out = {}, []
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        for rec in reader.iter_metadata():
-            if rec.name == "zennet.run":
-                meta = dict(rec.metadata)
-        for schema, _channel, message in reader.iter_messages(log_time_order=True):
-            if schema is not None and schema.name == "zennet.AgentTick":
-                doc = json.loads(message.data)
-                ticks.setdefault(doc["agent"], []).append(doc)
+        try:
+            for rec in StreamReader(f, emit_chunks=False).records:
+                if isinstance(rec, Metadata) and rec.name == "zennet.run":
+                    meta = dict(rec.metadata)
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (schemas.get(rec.schema_id, ""), rec.topic)
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    name, topic = channels[rec.channel_id]
+                    if name in SCHEMAS:
+                        try:
+                            out.append((rec.log_time, name, topic, json.loads(rec.data)))
+                        except ValueError:
+                            break
+        except Exception:  # noqa: BLE001 - the cut: keep every complete record before it
+            pass
+    out.sort(key=lambda m: m[0])
+    return meta, [m[1:] for m in out], True
+
+
+def read_run(path: str | Path) -> RunRecord:
+    """Read a layout-1 MCAP file (every agent in it), recovering a truncated one."""
+    meta, messages, recovered = read_messages(path)
+    ticks: dict[int, list[dict]] = {}
+    for schema, _topic, doc in messages:
+        if schema == "zennet.AgentTick":
+            ticks.setdefault(doc["agent"], []).append(doc)
     arrays = {key: {i: np.array([d[key] for d in rows]) for i, rows in ticks.items()}
               for key in ("t", "x", "u", "z")}
     used = {i: [d["used"] for d in rows] for i, rows in ticks.items()}
-    return RunRecord(meta, arrays["t"], arrays["x"], arrays["u"], arrays["z"], used)
+    timing = {i: [d.get("timing") for d in rows] for i, rows in ticks.items()}
+    return RunRecord(meta, arrays["t"], arrays["x"], arrays["u"], arrays["z"], used, timing, recovered)

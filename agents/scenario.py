@@ -111,6 +111,11 @@ class RunSection:
     seed: int
     initial_spread: float
     rate_hz: float
+    phase_stagger: float = 0.0  # live runs: agent i ticks at t0 + (k + stagger * i / N) T
+
+    def phase(self, agent: int, n_agents: int) -> float:
+        """The tick phase of one agent in seconds, in [0, T)."""
+        return self.phase_stagger * agent / n_agents / self.rate_hz
 
     def initial_states(self, n_agents: int, n: int, positions: tuple[int, ...]) -> np.ndarray:
         """x_i(0): explicit, or random positions uniform in [-spread/2, spread/2], zero velocity."""
@@ -552,7 +557,8 @@ def _is_float(text: str) -> bool:
 
 def _run(doc: dict, n_agents: int, n: int) -> RunSection:
     t = _table(doc, "run", required=False)
-    _no_unknown("run", t, ("duration", "dt", "initial", "seed", "initial_spread", "rate_hz"))
+    _no_unknown("run", t, ("duration", "dt", "initial", "seed", "initial_spread", "rate_hz",
+                            "phase_stagger"))
     duration = _number("run.duration", t.get("duration", 10.0))
     dt = _number("run.dt", t.get("dt", 1e-3))
     if not duration > 0:
@@ -568,13 +574,16 @@ def _run(doc: dict, n_agents: int, n: int) -> RunSection:
     rate = _number("run.rate_hz", t.get("rate_hz", 200.0))
     if not 0 < rate <= 10000:
         raise ScenarioError(f"run.rate_hz: must be in (0, 10000], got {rate}")
+    stagger = _number("run.phase_stagger", t.get("phase_stagger", 0.0))
+    if not 0 <= stagger < 1:
+        raise ScenarioError(f"run.phase_stagger: a fraction of the tick period in [0, 1), got {stagger}")
     initial = t.get("initial", "random")
     if isinstance(initial, str):
         if initial != "random":
             raise ScenarioError("run.initial: use \"random\" or one [x, y, vx, vy]-style row per agent")
     else:
         initial = _matrix("run.initial", initial, shape=(n_agents, n))
-    return RunSection(duration, dt, initial, seed, spread, rate)
+    return RunSection(duration, dt, initial, seed, spread, rate, stagger)
 
 
 def _endpoints(field: str, val: Any) -> tuple[str, ...]:
@@ -627,9 +636,27 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
 
 
 def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
-    """Command-line overrides: ``duration`` (s) and ``tau`` (a fixed delay on every link, s)."""
+    """Command-line overrides: ``duration`` (s), ``tau`` (a fixed delay on every link, s) and
+    ``agents`` (N, for a named topology with random initial states)."""
     from dataclasses import replace
 
+    if overrides.get("agents") is not None and overrides["agents"] != scenario.graph.n:
+        n = overrides["agents"]
+        if n < 2:
+            raise ScenarioError("--agents: a network needs at least 2 agents")
+        if scenario.graph.topology in ("edges", "laplacian"):
+            raise ScenarioError(f"--agents: graph.topology = \"{scenario.graph.topology}\" fixes N; "
+                                "use a named topology (ring, path, complete, star) to resize")
+        if not isinstance(scenario.run.initial, str):
+            raise ScenarioError("--agents: run.initial lists one row per agent; use initial = \"random\" to resize")
+        if scenario.design.method == "delayed_output_feedback":
+            raise ScenarioError("--agents: design.formation has one row per agent; edit the scenario to resize")
+        scenario = replace(scenario, graph=replace(scenario.graph, n=int(n),
+                                                   laplacian=graphs.laplacian(scenario.graph.topology, int(n))))
+
+    if overrides.get("connect") is not None:
+        scenario = replace(scenario, network=NetworkSection(
+            "client", (), _endpoints("--network", [overrides["connect"]]), None))
     if overrides.get("duration") is not None:
         if not overrides["duration"] > 0:
             raise ScenarioError("--duration: must be > 0 s")

@@ -88,8 +88,8 @@ def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory
     n_agents = lap.shape[0]
     neigh = {i: graphs.neighbours(lap, i) for i in range(n_agents)}
     link_index = {link: e for e, link in enumerate(traj.links)}
-    with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source, design.document,
-                      versions=_versions()) as rec:
+    with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source,
+                      design.document) as rec:
         for k, t in enumerate(traj.t):
             t = float(t)
             for i in range(n_agents):
@@ -98,18 +98,6 @@ def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory
                     tau = float(traj.tau[k] if not traj.links else traj.tau[k, link_index[(i, j)]])
                     samples.append({"sender": j, "seq": None, "sample_time": t - tau, "age": tau, "target": tau})
                 rec.tick(i, k, t, traj.x[k, i], traj.u[k, i], traj.z[k, i], samples)
-
-
-def _versions() -> dict:
-    import importlib.metadata as md
-
-    out = {}
-    for pkg in ("zennet", "numpy", "scipy", "cvxpy", "clarabel", "mcap"):
-        try:
-            out[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            out[pkg] = None
-    return out
 
 
 def parse_sweep(text: str) -> np.ndarray:

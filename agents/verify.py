@@ -7,10 +7,14 @@ Checks (all must hold for ``verified``):
    the logged states;
 3. causality: no sample was used earlier than its target delay (age >= target); the applied
    delay error |age - target| is reported (p50/p99/max) with the late and stale counts;
-4. integrity: every sample used exists in its sender's own log with the same sample time and value;
-   samples the receivers never got (lost) are counted;
-5. fidelity: against the reference simulator on the same scenario and fixed delay, the largest
-   position deviation relative to the initial spread, within ``FIDELITY_TOL``.
+4. integrity: every sample used exists in its sender's own log with the same sample time and value,
+   and in the wire log (wire.mcap) with the same payload; samples the receivers never got (lost)
+   are counted;
+5. fidelity: against the reference simulator on the same scenario and delay realisation, the
+   largest position deviation relative to the initial spread, within ``FIDELITY_TOL``;
+6. complete: every agent logged every tick (a killed agent, a truncated file or an interrupted run
+   fail this check, and ``losses`` says exactly what is missing: ticks, the time of the last one,
+   samples others used that its own log lost and the wire log still holds, stale reads).
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from agents.designs import load_design
-from agents.recording import read_run
+from agents.recording import read_messages, read_run
 from agents.launch import load_run_scenario
 from designer import graphs, metrics
 from designer.discretize import ZohPlant
+from zennet import codec
 
 #: Live runs are sampled-data (ZOH at rate_hz) with real jitter; the offline reference integrates the
 #: continuous loop. Measured on the thesis ring (200 Hz, tau = 0.14 s, 6 s): 0.0035 of the initial
@@ -39,28 +44,50 @@ def _agent_logs(rundir: Path, n: int) -> dict[int, dict]:
         path = rundir / f"agent-{i}.mcap"
         if path.exists():
             rec = read_run(path)
-            out[i] = {"t": rec.t[i], "x": rec.x[i], "u": rec.u[i], "z": rec.z[i], "used": rec.used[i]}
+            if i in rec.t:
+                out[i] = {"t": rec.t[i], "x": rec.x[i], "u": rec.u[i], "z": rec.z[i], "used": rec.used[i],
+                          "recovered": rec.recovered}
+            else:
+                out[i] = None  # a file with no complete tick in it
     return out
+
+
+def wire_log(rundir: Path) -> tuple[dict[tuple[int, int], dict], list[dict], bool] | None:
+    """wire.mcap as {(sender, seq): sample}, its events, recovered; None without a wire log."""
+    path = rundir / "wire.mcap"
+    if not path.exists():
+        return None
+    _meta, messages, recovered = read_messages(path)
+    samples, events = {}, []
+    for schema, _topic, doc in messages:
+        if schema == "zennet.WireSample":
+            samples[(doc["sender"], doc["seq"])] = doc
+        elif schema == "zennet.Event":
+            events.append(doc)
+    return samples, events, recovered
 
 
 def verify(rundir: Path) -> dict:
     from agents import simulate as sim
+    from agents.agent import output_law
 
     scenario = load_run_scenario(rundir)
     design = load_design(rundir / "design.json", scenario)
     law = design.law()
-    from agents.agent import output_law
-
     c = scenario.agent.C
     f1_out, g_out = output_law(law, c)
     n = scenario.graph.n
-    logs = _agent_logs(rundir, n)
+    all_logs = _agent_logs(rundir, n)
+    logs = {i: log for i, log in all_logs.items() if log is not None}
+    wire = wire_log(rundir)
+    wire_samples = wire[0] if wire else {}
     plant = ZohPlant(scenario.agent.A, scenario.agent.B)
-    du_max, dx_max, errors, early, stale, lost = 0.0, 0.0, [], 0, 0, 0
+    du_max, dx_max, errors, early, stale = 0.0, 0.0, [], 0, 0
     missing = [i for i in range(n) if i not in logs]
-    integrity_bad = 0
+    integrity_bad, not_in_wire, wire_only = 0, 0, {}
     interpolated = scenario.delay.interpolation == "linear"
     x_init = scenario.run.initial_states(n, scenario.agent.A.shape[0], scenario.agent.positions)
+    stale_by_sender: dict[int, int] = {}
     for i, log in logs.items():
         offset = np.zeros(scenario.agent.B.shape[1]) if law.offsets is None else np.asarray(law.offsets[i])
         t, x, u, used = log["t"], log["x"], log["u"], log["used"]
@@ -72,21 +99,36 @@ def verify(rundir: Path) -> dict:
                 if s["sender"] != i:
                     errors.append(abs(s["age"] - s["target"]))
                     early += s["age"] < s["target"] - ROUND_OFF
-                    stale += bool(s.get("stale"))
+                    if s.get("stale"):
+                        stale += 1
+                        stale_by_sender[s["sender"]] = stale_by_sender.get(s["sender"], 0) + 1
                 if s["for"] == "own":
                     own_d = np.asarray(s["value"])
                 else:
                     pairs.setdefault(s["for"], {})["own" if s["sender"] == i else "nb"] = np.asarray(s["value"])
-                sender = logs.get(s["sender"])
                 if s["seq"] is None:  # the initial-state history x(theta) = x(0), theta < 0
                     integrity_bad += not (s["sample_time"] < 0 and np.array_equal(
                         c @ x_init[s["sender"]], np.asarray(s["value"])))
-                elif sender is not None:
-                    seq = s["seq"]
-                    ok = seq < len(sender["t"]) and sender["t"][seq] == s["sample_time"]
+                    continue
+                seq, sender = s["seq"], logs.get(s["sender"])
+                in_sender = sender is not None and seq < len(sender["t"])
+                if in_sender:
+                    ok = sender["t"][seq] == s["sample_time"]
                     if ok and not interpolated:  # held samples are used as sent, bit for bit
                         ok = np.array_equal(c @ sender["x"][seq], np.asarray(s["value"]))
                     integrity_bad += not ok
+                if s["sender"] != i and wire is not None:
+                    w = wire_samples.get((s["sender"], seq))
+                    if w is None:
+                        not_in_wire += 1
+                    else:
+                        got = codec.decode(w["payload"].encode())
+                        integrity_bad += got.t != s["sample_time"] or (
+                            not interpolated and list(got.y) != list(s["value"]))
+                        if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
+                            wire_only[s["sender"]] = wire_only.get(s["sender"], 0) + 1
+                elif not in_sender:
+                    integrity_bad += 1
             for p in pairs.values():
                 if "own" in p and "nb" in p:
                     z += p["own"] - p["nb"]
@@ -97,37 +139,60 @@ def verify(rundir: Path) -> dict:
             if k + 1 < len(t):
                 x_re = plant.step(x[k], u[k], t[k + 1] - t[k])
                 dx_max = max(dx_max, float(np.max(np.abs(x_re - x[k + 1])) / max(1.0, np.max(np.abs(x[k])))))
-    late_ticks = 0
-    for i in logs:  # the agents' own counters
+    counters = {}
+    for i in range(n):  # the agents' own counters (a killed agent wrote none)
         path = rundir / f"agent-{i}.json"
-        counters = json.loads(path.read_text()) if path.exists() else {}
-        lost += sum(link.get("lost", 0) for link in counters.get("links", {}).values())
-        late_ticks += counters.get("late_ticks", 0)
+        if path.exists():
+            counters[i] = json.loads(path.read_text())
+    lost = sum(link.get("lost", 0) for cnt in counters.values() for link in cnt.get("links", {}).values())
+    late_ticks = sum(cnt.get("late_ticks", 0) for cnt in counters.values())
+    expected = int(round(scenario.run.duration * scenario.run.rate_hz)) + 1
+    losses = {}
+    for i in range(n):
+        log = all_logs.get(i)
+        got = 0 if log is None else len(log["t"])
+        if got < expected or i not in counters:
+            losses[str(i)] = {
+                "ticks_logged": got, "ticks_expected": expected,
+                "last_tick_time": None if not got else float(log["t"][-1]),
+                "file": "missing" if i not in all_logs else ("truncated, recovered" if log and log["recovered"]
+                                                            else "complete"),
+                "counters_written": i in counters,
+                "samples_used_by_others_only_in_wire_log": wire_only.get(i, 0),
+                "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
+            }
     err = np.array(errors) * 1e3 if errors else np.zeros(1)
+    complete = not losses
     # 5. fidelity against the reference simulator (same scenario, same delay schedule)
-    traj = sim.run(scenario, design, relative=True)
-    pos = list(scenario.agent.positions)
-    spread = float(np.max(np.abs(traj.x[0][:, pos])))
-    dev = 0.0
-    for i, log in logs.items():
-        idx = np.clip(np.round(log["t"] / traj.dt).astype(int), 0, len(traj.t) - 1)
-        dev = max(dev, float(np.max(np.abs(log["x"][:, pos] - traj.x[idx, i][:, pos]))) / spread)
+    dev = None
+    if logs:
+        traj = sim.run(scenario, design, relative=True)
+        pos = list(scenario.agent.positions)
+        spread = float(np.max(np.abs(traj.x[0][:, pos])))
+        dev = 0.0
+        for i, log in logs.items():
+            idx = np.clip(np.round(log["t"] / traj.dt).astype(int), 0, len(traj.t) - 1)
+            dev = max(dev, float(np.max(np.abs(log["x"][:, pos] - traj.x[idx, i][:, pos]))) / spread)
     # the run's own figures, on the common ticks of all agents
-    k_common = min(len(log["t"]) for log in logs.values()) if logs else 0
     summary = {}
     if logs and not missing:
+        k_common = min(len(log["t"]) for log in logs.values())
         tt = logs[0]["t"][:k_common]
         xx = np.stack([logs[i]["x"][:k_common] for i in range(n)], axis=1)
         uu = np.stack([logs[i]["u"][:k_common] for i in range(n)], axis=1)
         targets = design.targets
         summary = metrics.summary(tt, xx, uu, scenario.design.Q1, scenario.design.Q2, scenario.design.R,
                                   scenario.graph.laplacian, pos, None if targets is None else targets[:, pos])
+    u_scale = max([1.0] + [float(np.max(np.abs(log["u"]))) for log in logs.values()])
+    latency = np.array([1e3 * (w["receive"] - w["stamp"]) for w in wire_samples.values()]) if wire_samples else None
     checks = {
-        "control_law": du_max <= 1e-9 * max(1.0, float(np.max(np.abs(np.concatenate([log["u"].ravel() for log in logs.values()]))))) if logs else False,
+        "control_law": bool(logs) and du_max <= 1e-9 * u_scale,
         "plant": dx_max <= 1e-9,
         "causality": early == 0,
-        "integrity": integrity_bad == 0 and not missing,
-        "fidelity": dev <= FIDELITY_TOL,
+        "integrity": integrity_bad == 0 and not missing and not_in_wire == 0,
+        # a run cut short cannot be held against the full reference: fidelity is judged on complete runs
+        "fidelity": complete and dev is not None and dev <= FIDELITY_TOL,
+        "complete": complete,
     }
     return {
         **{k: summary.get(k) for k in ("converged", "settling_time", "cost", "max_abs_u", "decay_rate")},
@@ -135,7 +200,15 @@ def verify(rundir: Path) -> dict:
                            "max": float(err.max())},
         "late_ticks": late_ticks, "lost_samples": lost, "stale_reads": stale, "early_uses": early,
         "max_abs_du": du_max, "max_rel_dx": dx_max, "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
-        "missing_agents": missing, "checks": checks, "verified": all(checks.values()),
-        "exact_margin": design.exact_margin, "agents": n,
+        "missing_agents": missing, "losses": losses,
+        "wire": None if wire is None else {
+            "samples": len(wire_samples), "used_but_not_on_wire": not_in_wire, "recovered": wire[2],
+            "events": wire[1],
+            "latency_ms": None if latency is None else {"p50": float(np.percentile(latency, 50)),
+                                                        "p99": float(np.percentile(latency, 99)),
+                                                        "max": float(latency.max())}},
+        "checks": checks, "verified": all(checks.values()),
+        "exact_margin": design.exact_margin, "agents": n, "ticks_expected": expected,
+        "cpu_seconds": {str(i): cnt.get("cpu_seconds") for i, cnt in counters.items()},
         "degree": [len(graphs.neighbours(scenario.graph.laplacian, i)) for i in range(n)],
     }

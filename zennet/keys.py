@@ -41,3 +41,22 @@ def clock(run_id: str) -> str:
 
 def run_prefix(run_id: str) -> str:
     return f"{PREFIX}/{_check(run_id)}/**"
+
+
+def telemetry(run_id: str, agent: int) -> str:
+    """Decimated telemetry of agent i (input, delay ages) for live views; not used by any law."""
+    return f"{PREFIX}/{_check(run_id)}/agent/{agent}/telemetry"
+
+
+def all_telemetry(run_id: str) -> str:
+    return f"{PREFIX}/{_check(run_id)}/agent/*/telemetry"
+
+
+def recorder_alive(run_id: str) -> str:
+    """Liveliness token of the run's recorder (the launcher waits for it too)."""
+    return f"{PREFIX}/{_check(run_id)}/recorder"
+
+
+def launcher_alive(run_id: str) -> str:
+    """Liveliness token of the launcher that published t0: agents stop when it disappears."""
+    return f"{PREFIX}/{_check(run_id)}/launcher"

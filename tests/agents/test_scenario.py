@@ -91,3 +91,36 @@ def test_delay_line_options():
             parse(with_("per_link = false", f"per_link = false\n{bad}"))
     net = parse(GOOD).network.session_config(7001, 7000)
     assert net.listen == ("tcp/127.0.0.1:7001",) and net.connect == ("tcp/127.0.0.1:7000",)
+
+
+def test_agents_override_resizes_named_topologies_only():
+    from agents.scenario import apply_overrides
+    from designer import graphs
+
+    sc = apply_overrides(parse(GOOD), {"agents": 8})
+    assert sc.graph.n == 8
+    np.testing.assert_array_equal(sc.graph.laplacian, graphs.laplacian("ring", 8))
+    assert sc.run.initial_states(8, 4, sc.agent.positions).shape == (8, 4)
+    with pytest.raises(ScenarioError, match="--agents"):
+        apply_overrides(parse(with_('topology = "ring"', 'topology = "edges"\nedges = [[0, 1], [1, 2], [2, 3], [3, 4]]')),
+                        {"agents": 8})
+    ch5 = load(ROOT / "configs" / "ch5_square4_caseB.toml")
+    with pytest.raises(ScenarioError, match="formation"):
+        apply_overrides(ch5, {"agents": 6})
+
+
+def test_phase_stagger_is_a_fraction_of_the_period():
+    sc = parse(with_("initial_spread = 10.0", "initial_spread = 10.0\nphase_stagger = 0.5\nrate_hz = 100"))
+    assert sc.run.phase(0, 5) == 0.0
+    assert sc.run.phase(4, 5) == pytest.approx(0.5 * 4 / 5 / 100)
+    with pytest.raises(ScenarioError, match="run.phase_stagger"):
+        parse(with_("initial_spread = 10.0", "initial_spread = 10.0\nphase_stagger = 1.5"))
+
+
+def test_network_override_makes_every_process_a_client_of_the_router():
+    from agents.scenario import apply_overrides
+
+    sc = apply_overrides(parse(GOOD), {"connect": "tcp/10.0.0.1:7447"})
+    assert sc.network.mode == "client" and sc.network.connect == ("tcp/10.0.0.1:7447",)
+    with pytest.raises(ScenarioError, match="--network"):
+        apply_overrides(parse(GOOD), {"connect": "10.0.0.1"})

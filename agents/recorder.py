@@ -1,0 +1,158 @@
+"""The run's recorder process: the wire view (``wire.mcap``) and the live Rerun view.
+
+    python -m agents.recorder --rundir RUN --port P --seed-port S --run-id R [--rerun MODE]
+
+It subscribes to every output sample of the run and writes each one as received (its payload
+bytes, the sender's stamp = publish time, the receive time on its own run clock) to wire.mcap;
+it watches the agents' liveliness and records each appearance and disappearance as an event; and
+it logs the agents' decimated telemetry (position, input, delay ages, about 50 Hz) to Rerun,
+so that no agent spends its control period on visualisation. Zenoh callbacks only enqueue; the
+main thread writes. It stops on SIGTERM (sent by the launcher after the agents end) and always
+finishes its files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import sys
+import threading
+from pathlib import Path
+
+from agents.launch import load_run_scenario
+from agents.recording import EVENTS_TOPIC, McapFile, wire_topic
+from agents import rerun_view
+from zennet import codec, keys
+from zennet.clock import RunClock
+from zennet.session import install_signal_handlers, open_session
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m agents.recorder")
+    p.add_argument("--rundir", required=True)
+    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--seed-port", type=int, required=True)
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--rerun", default="save", help="off | save | spawn | connect=URL")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    install_signal_handlers()
+    rundir = Path(args.rundir)
+    scenario = load_run_scenario(rundir)
+    design_doc = json.loads((rundir / "design.json").read_text())
+    run, n = args.run_id, scenario.graph.n
+    end = scenario.run.duration - 1.0 / scenario.run.rate_hz  # an agent gone after this has finished
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    clock_box: list[RunClock] = []
+    started = threading.Event()
+    stats = {"wire_samples": 0, "telemetry": 0, "before_start": 0, "rejected": 0, "events": 0}
+
+    def now() -> float | None:
+        return clock_box[0].now() if clock_box else None
+
+    def on_start(sample) -> None:
+        if not started.is_set():
+            try:
+                clock_box.append(RunClock(t0=float(json.loads(sample.payload.to_bytes())["t0"])))
+                started.set()
+            except (ValueError, KeyError, TypeError):
+                pass
+
+    def on_output(sample) -> None:
+        inbox.put(("y", str(sample.key_expr), sample.payload.to_bytes(), now()))
+
+    def on_telemetry(sample) -> None:
+        inbox.put(("tele", str(sample.key_expr), sample.payload.to_bytes(), now()))
+
+    def on_alive(sample) -> None:
+        import zenoh
+
+        kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "lost"
+        inbox.put(("event", str(sample.key_expr), kind.encode(), now()))
+
+    mode = rerun_view.parse_mode(args.rerun)
+    topics = {wire_topic(j): "zennet.WireSample" for j in range(n)}
+    topics[EVENTS_TOPIC] = "zennet.Event"
+    wire = McapFile(rundir / "wire.mcap", "wire", run, range(n), topics, scenario.source, design_doc,
+                    clock="recorder's run clock: seconds since t0 on CLOCK_MONOTONIC")
+    rec = rerun_view.open_stream(mode, rundir / "run.rrd", run)
+    if rec is not None:
+        rerun_view.log_design(rec, design_doc)
+    net = scenario.network.session_config(args.port, args.seed_port)
+    try:
+        with open_session(net) as session:
+            subs = [session.declare_subscriber(keys.start(run), on_start),
+                    session.declare_subscriber(keys.all_outputs(run), on_output),
+                    session.declare_subscriber(keys.all_telemetry(run), on_telemetry),
+                    session.liveliness().declare_subscriber(keys.all_alive(run), on_alive, history=True)]
+            token = session.liveliness().declare_token(keys.recorder_alive(run))
+            try:
+                while True:
+                    try:
+                        item = inbox.get(timeout=0.2)
+                    except queue.Empty:
+                        continue
+                    _handle(item, run, wire, rec, end, stats)
+            except SystemExit:
+                pass
+            finally:
+                while True:  # what already arrived is written too
+                    try:
+                        _handle(inbox.get_nowait(), run, wire, rec, end, stats)
+                    except queue.Empty:
+                        break
+                token.undeclare()
+                for s in subs:
+                    s.undeclare()
+    finally:
+        wire.close()
+        if rec is not None:
+            rec.flush()
+            rec.disconnect()
+        (rundir / "recorder.json").write_text(json.dumps(stats) + "\n")
+    return 0
+
+
+def _handle(item, run: str, wire: McapFile, rec, end: float, stats: dict) -> None:
+    kind, key, data, received = item
+    if kind == "event":
+        agent = int(key.rsplit("/", 1)[-1])
+        t = -1.0 if received is None else received  # before t0: the start-up barrier
+        what = data.decode()
+        if what == "lost" and t >= end:
+            what = "finished"  # gone after its last tick: the normal end
+        wire.write(EVENTS_TOPIC, {"t": t, "kind": what, "agent": agent, "detail": key}, max(t, 0.0),
+                   sequence=stats["events"])
+        stats["events"] += 1
+        if rec is not None and what == "lost":
+            rerun_view.log_event(rec, t, f"agent {agent} lost (liveliness) at t = {t:.3f} s")
+        return
+    if received is None:
+        stats["before_start"] += 1
+        return
+    if kind == "y":
+        try:
+            s = codec.decode(data, run=run)
+        except codec.CodecError:
+            stats["rejected"] += 1
+            return
+        wire.write(wire_topic(s.sender), {"key": key, "sender": s.sender, "seq": s.seq, "t": s.t, "stamp": s.sent,
+                                          "receive": received, "payload": data.decode()},
+                   received, sequence=s.seq, publish_t=max(s.sent, 0.0))
+        stats["wire_samples"] += 1
+        return
+    try:  # telemetry: for the view only
+        doc = json.loads(data)
+        stats["telemetry"] += 1
+        if rec is not None:
+            rerun_view.log_tick(rec, int(doc["agent"]), float(doc["t"]), doc["p"], doc["u"], doc["ages"])
+    except (ValueError, KeyError, TypeError):
+        stats["rejected"] += 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

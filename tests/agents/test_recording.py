@@ -1,0 +1,47 @@
+"""The MCAP layout: a killed writer's file is recovered up to its last complete chunk."""
+
+import numpy as np
+from mcap.reader import make_reader
+
+from agents.recording import CHUNK_SIZE, McapRecorder, read_run
+
+
+def _write(path, ticks: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(3)
+    xs = []
+    with McapRecorder(path, "live", "r", [0]) as rec:
+        for k in range(ticks):
+            x = rng.standard_normal(4)
+            xs.append(x)
+            rec.tick(0, k, k * 0.005, x, x[:2], x, [{"sender": 1, "seq": k, "sample_time": k * 0.005, "age": 0.14,
+                                                   "target": 0.14, "value": x.tolist()}])
+    return xs
+
+
+def test_finished_file_reads_whole(tmp_path):
+    xs = _write(tmp_path / "a.mcap", 500)
+    rec = read_run(tmp_path / "a.mcap")
+    assert not rec.recovered and len(rec.t[0]) == 500
+    np.testing.assert_array_equal(rec.x[0], np.array(xs))
+
+
+def test_truncated_file_is_recovered_up_to_the_cut(tmp_path):
+    xs = _write(tmp_path / "a.mcap", 3000)
+    data = (tmp_path / "a.mcap").read_bytes()
+    with open(tmp_path / "a.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    chunks = [(c.chunk_start_offset + c.chunk_length, (c.message_end_time - c.message_start_time) // 5_000_000 + 1)
+              for c in summary.chunk_indexes]
+    assert sum(n for _, n in chunks) == 3000 and all(c.uncompressed_size <= 2 * CHUNK_SIZE
+                                                     for c in summary.chunk_indexes)
+    for frac in (0.3, 0.77):
+        cut = tmp_path / f"cut{frac}.mcap"
+        cut.write_bytes(data[: int(len(data) * frac)])  # as a SIGKILL mid-chunk leaves it
+        rec = read_run(cut)
+        got = len(rec.t[0])
+        assert rec.recovered and rec.metadata["kind"] == "live"
+        # exactly the messages of the chunks that end before the cut (from the full file's index)
+        assert got == sum(n for end, n in chunks if end <= len(data) * frac)
+        assert 0 < got < 3000  # and what the cut hit is gone
+        np.testing.assert_array_equal(rec.x[0], np.array(xs[:got]))  # a prefix, bit for bit
+        np.testing.assert_array_equal(rec.t[0], np.arange(got) * 0.005)
