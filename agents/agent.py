@@ -132,9 +132,10 @@ def main(argv=None) -> int:
                 print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
                 return 3
             clock = RunClock(t0=t0_box[0])
-            clock_box.append(clock)
             recorder = McapRecorder(rundir / f"agent-{i}.mcap", "live", run, [i], scenario.source, design.document,
                                     clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
+            _warm_up(plant, x, b.shape[1], period, codec.Sample(run, i, 0, 0.0, 0, tuple(c @ x), 0.0))
+            clock_box.append(clock)
             steps = int(round(duration * rate))
             t_prev = 0.0
             u = np.zeros(b.shape[1])
@@ -195,6 +196,13 @@ def main(argv=None) -> int:
                       "links": {str(j): dict(lines[j].counters) for j in neighbours}}
             (rundir / f"agent-{i}.json").write_text(json.dumps(report))
     return 0
+
+
+def _warm_up(plant: ZohPlant, x: np.ndarray, m: int, period: float, sample) -> None:
+    """Before t0: the first-call costs (the step's matrix exponential, the encoder) off the clock."""
+    plant.step(x, np.zeros(m), period)
+    codec.encode(sample)
+    json.dumps({"warm": x.tolist()})
 
 
 def telemetry_every(rate_hz: float, view_hz: float = 50.0) -> int:

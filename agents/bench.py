@@ -252,7 +252,12 @@ def bench_network(quick: bool, say) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     say = print
-    result = bench_network(args.quick, say) if args.suite == "network" else bench_designer(args.quick, say)
+    if args.suite == "emulation":
+        from agents.bench_emulation import bench_emulation
+
+        result = bench_emulation(args.quick, say)
+    else:
+        result = bench_network(args.quick, say) if args.suite == "network" else bench_designer(args.quick, say)
     out = Path(args.output or f"bench-{args.suite}.json")
     out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     say(f"wrote {out}")

@@ -161,7 +161,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from agents.verify import verify
 
     overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau), ("agents", args.agents),
-                                   ("connect", args.network)) if v is not None}
+                                   ("rate_hz", args.rate), ("connect", args.network)) if v is not None}
     scenario = apply_overrides(load(args.config), overrides)
     try:
         rerun_view.parse_mode(args.rerun)
@@ -308,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     la = _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",
                      "runs/<name>-<time>", cmd_launch)
     la.add_argument("--agents", type=int, default=None, help="override graph.n (named topologies, random initial states)")
+    la.add_argument("--rate", type=float, default=None, metavar="HZ", help="override run.rate_hz (ticks per second)")
     la.add_argument("--rerun", default="save", metavar="MODE",
                     help="live view: save (run.rrd, default), spawn (local viewer), connect=URL, off")
     la.add_argument("--only-agents", default=None, metavar="IDS",

@@ -637,7 +637,8 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
 
 def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     """Command-line overrides: ``duration`` (s), ``tau`` (a fixed delay on every link, s) and
-    ``agents`` (N, for a named topology with random initial states)."""
+    ``agents`` (N, for a named topology with random initial states), ``rate_hz`` (live tick rate)
+    and ``connect`` (a router endpoint: every process becomes its client)."""
     from dataclasses import replace
 
     if overrides.get("agents") is not None and overrides["agents"] != scenario.graph.n:
@@ -654,6 +655,10 @@ def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
         scenario = replace(scenario, graph=replace(scenario.graph, n=int(n),
                                                    laplacian=graphs.laplacian(scenario.graph.topology, int(n))))
 
+    if overrides.get("rate_hz") is not None:
+        if not 0 < overrides["rate_hz"] <= 10000:
+            raise ScenarioError("--rate: the tick rate must be in (0, 10000] Hz")
+        scenario = replace(scenario, run=replace(scenario.run, rate_hz=float(overrides["rate_hz"])))
     if overrides.get("connect") is not None:
         scenario = replace(scenario, network=NetworkSection(
             "client", (), _endpoints("--network", [overrides["connect"]]), None))

@@ -126,7 +126,7 @@ def verify(rundir: Path) -> dict:
                         integrity_bad += got.t != s["sample_time"] or (
                             not interpolated and list(got.y) != list(s["value"]))
                         if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
-                            wire_only[s["sender"]] = wire_only.get(s["sender"], 0) + 1
+                            wire_only.setdefault(s["sender"], set()).add(seq)
                 elif not in_sender:
                     integrity_bad += 1
             for p in pairs.values():
@@ -158,7 +158,7 @@ def verify(rundir: Path) -> dict:
                 "file": "missing" if i not in all_logs else ("truncated, recovered" if log and log["recovered"]
                                                             else "complete"),
                 "counters_written": i in counters,
-                "samples_used_by_others_only_in_wire_log": wire_only.get(i, 0),
+                "samples_used_by_others_only_in_wire_log": len(wire_only.get(i, ())),
                 "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
             }
     err = np.array(errors) * 1e3 if errors else np.zeros(1)

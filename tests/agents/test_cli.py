@@ -70,3 +70,25 @@ def test_chapter5_design_document_and_progress(tmp_path, capsys):
     assert doc["evaluations"] == 60 and len(doc["evaluation_log"]) == 60
     err = capsys.readouterr().err
     assert "60/60 best" in err  # the progress bar with the best objective so far
+
+
+def _one_line_error(*args: str) -> str:
+    proc = subprocess.run([sys.executable, "-m", "agents.cli", *args], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+def test_launch_and_replay_flags_fail_in_one_line(tmp_path):
+    cfg = str(ROOT / "configs" / "ch3_ring5.toml")
+    assert "--rerun" in _one_line_error("launch", cfg, "--rerun", "fancy", "-o", str(tmp_path / "r"))
+    assert "--run-id" in _one_line_error("launch", cfg, "--only-agents", "0,1", "-o", str(tmp_path / "r"))
+    assert "--only-agents" in _one_line_error("launch", cfg, "--only-agents", "0,9", "--run-id", "x")
+    assert "--agents" in _one_line_error("launch", str(ROOT / "configs" / "ch5_square4_caseB.toml"), "--agents", "6")
+    assert "--network" in _one_line_error("launch", cfg, "--network", "localhost")
+    assert not (tmp_path / "r").exists()  # nothing started, nothing written
+    assert "not a run directory" in _one_line_error("replay", str(tmp_path / "nope"), "--verify")
+    (tmp_path / "empty").mkdir()
+    assert "no agent-*.mcap" in _one_line_error("replay", str(tmp_path / "empty"), "--rerun", "save")
+    assert "say what to do" in _one_line_error("replay", str(tmp_path / "empty"))

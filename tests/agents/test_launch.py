@@ -114,3 +114,136 @@ def test_agent_process_exits_within_a_second_of_sigterm(tmp_path, ring_design):
     report_line(f"agent exit after SIGTERM: {elapsed * 1e3:.0f} ms")
     assert elapsed < 1.0
     assert json.loads((tmp_path / "agent-0.json").read_text())["ticks"] == 0  # its report was still written
+
+
+def _launch_process(run: Path, ring_design: Path, *extra: str):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "agents.cli", "launch", str(CONFIG), "-o", str(run),
+                             "--design", str(ring_design), "-q", *extra], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_until_ticking(run: Path, seconds: float) -> None:
+    from tests.processes import wait_for
+
+    assert wait_for(lambda: (run / "launch.json").exists() or all(
+        (run / f"agent-{i}.mcap").exists() for i in range(5)), 90), "the run did not start"
+    import time
+
+    time.sleep(seconds)
+
+
+def test_sigkilled_agent_is_marked_stale_and_its_losses_reported(tmp_path, ring_design):
+    import os
+    import signal
+
+    from tests.processes import pids_with_args
+
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "8")
+    _wait_until_ticking(run, 3.0)
+    victims = pids_with_args("agents.agent", str(run), "--id 2 ")
+    assert len(victims) == 1
+    os.kill(victims[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err  # ran to the end, not verified
+    report = json.loads((run / "report.json").read_text())
+    launch = report["launch"]
+    assert launch["died"]["2"]["exit_code"] == -signal.SIGKILL
+    loss = report["losses"]["2"]
+    expected = 8 * 200 + 1
+    assert set(report["losses"]) == {"2"}  # the others ran every tick
+    assert loss["file"] == "truncated, recovered" and not loss["counters_written"]
+    assert 0 < loss["ticks_logged"] < expected and loss["ticks_expected"] == expected
+    rec = read_run(run / "agent-2.mcap")
+    assert rec.recovered and len(rec.t[2]) == loss["ticks_logged"]
+    # its neighbours (1 and 3 on the ring) went on holding its last sample, marked stale
+    stale_by_link = {i: json.loads((run / f"agent-{i}.json").read_text())["links"]["2"]["stale"] for i in (1, 3)}
+    assert loss["stale_reads_by_neighbours"] > 0 and all(v > 0 for v in stale_by_link.values())
+    assert loss["stale_reads_by_neighbours"] == sum(stale_by_link.values())
+    # what its own log lost (the last chunk) the wire log still holds: integrity holds
+    assert loss["samples_used_by_others_only_in_wire_log"] > 0
+    checks = report["checks"]
+    assert checks["control_law"] and checks["plant"] and checks["causality"] and checks["integrity"]
+    assert not checks["complete"] and not report["verified"]
+    events = [(e["agent"], e["kind"]) for e in report["wire"]["events"]]
+    assert (2, "lost") in events
+    report_line(f"kill -9 of agent 2 at ~3 s of 8: {loss['ticks_logged']}/{expected} ticks recovered from its "
+                f"MCAP, {loss['samples_used_by_others_only_in_wire_log']} used samples only in wire.mcap, "
+                f"{loss['stale_reads_by_neighbours']} stale reads by its neighbours")
+
+
+def test_ctrl_c_stops_everyone_and_keeps_the_files_readable(tmp_path, ring_design):
+    import signal
+
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "30")
+    _wait_until_ticking(run, 2.0)
+    proc.send_signal(signal.SIGINT)  # the launcher; a terminal's Ctrl-C also reaches the agents
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    report = json.loads((run / "report.json").read_text())
+    assert report["launch"]["interrupted"] and not report["checks"]["complete"]
+    for i in range(5):
+        rec = read_run(run / f"agent-{i}.mcap")
+        assert not rec.recovered and 0 < len(rec.t[i]) < 30 * 200  # finished files, cut short in time
+        assert json.loads((run / f"agent-{i}.json").read_text())["ticks"] == len(rec.t[i])
+    assert report["checks"]["control_law"] and report["checks"]["integrity"]
+
+
+def test_chapter5_case_b_live_reaches_the_square_with_staggered_phases(tmp_path):
+    import numpy as np
+
+    text = (ROOT / "configs" / "ch5_square4_caseB.toml").read_text().replace(
+        "max_evaluations = 3000", "max_evaluations = 200").replace(
+        "initial_spread = 10.0", "initial_spread = 10.0\nphase_stagger = 0.5")
+    cfg = tmp_path / "caseB.toml"
+    cfg.write_text(text)
+    run = tmp_path / "run"
+    code = main(["launch", str(cfg), "-o", str(run), "--duration", "10", "-q"])
+    report = json.loads((run / "report.json").read_text())
+    assert code == 0 and report["verified"], report["checks"]
+    square = np.array([[3, 3], [-3, 3], [-3, -3], [3, -3]], float)
+    final = []
+    for i in range(4):
+        rec = read_run(run / f"agent-{i}.mcap")
+        assert rec.t[i][0] == pytest.approx(0.5 * i / 4 / 200)  # its phase: i/N of half a period
+        final.append(rec.x[i][-1][[0, 2]])  # state [x, vx, y, vy]
+    assert np.max(np.abs(np.array(final) - square)) < 0.1 and report["converged"]
+    report_line(f"live chapter 5 Case B (4 agents, staggered): fidelity {report['fidelity_deviation']:.4f}, "
+                f"final distance to the square {np.max(np.abs(np.array(final) - square)):.4f}")
+
+
+def test_a_run_split_across_two_launchers_through_a_router_verifies(tmp_path, ring_design):
+    """Two launchers as on two machines: a router, agents 0-1 with the primary (recorder, t0),
+    agents 2-4 with a joining launcher; the run directories are merged and verified."""
+    import shutil
+    import subprocess
+    import sys
+
+    from zennet.session import free_port
+
+    port = free_port()
+    router = subprocess.Popen([sys.executable, "-m", "agents.cli", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "listening" in router.stdout.readline()
+        common = ["--network", f"tcp/127.0.0.1:{port}", "--run-id", "split", "--duration", "5"]
+        a = _launch_process(tmp_path / "host-a", ring_design, "--only-agents", "0,1", *common)
+        b = _launch_process(tmp_path / "host-b", ring_design, "--only-agents", "2,3,4", "--join", *common)
+        out_b, err_b = b.communicate(timeout=120)
+        out_a, err_a = a.communicate(timeout=120)
+        assert a.returncode == 0 and b.returncode == 0, (err_a, err_b)
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
+    merged = tmp_path / "host-a"
+    assert not (tmp_path / "host-b" / "wire.mcap").exists()  # one recorder per run
+    for i in (2, 3, 4):
+        for ext in ("mcap", "json"):
+            shutil.copy(tmp_path / "host-b" / f"agent-{i}.{ext}", merged)
+    assert main(["replay", str(merged), "--verify"]) == 0
+    report = json.loads((merged / "report.json").read_text())
+    assert report["verified"] and report["wire"]["samples"] == 5 * (5 * 200 + 1)

@@ -1,0 +1,75 @@
+"""``zennet bench emulation``: how many live agents this machine keeps on time.
+
+For each tick rate (100 and 200 Hz) the thesis ring is launched live (real processes, Zenoh,
+recorder and Rerun file sink on, as ``zennet launch`` runs it) with N = 5, 10, ... agents until more
+than ``LATE_LIMIT`` of the ticks wake late (more than half a period after their deadline); the
+largest N under the limit is the answer for that rate. Each row also reports the CPU per agent
+(its process time over the run's wall time), and at N = 5 and 10 the applied delay error and the
+fidelity against the reference simulator, from the run's own verification.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+LATE_LIMIT = 0.01
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def emulation_row(n: int, rate: float, duration: float, workdir: Path, say) -> dict:
+    import os
+
+    from agents.launch import LaunchOptions, launch
+    from agents.scenario import apply_overrides, load
+    from agents.simulate import design_on_the_fly
+    from agents.verify import verify
+
+    overrides = {"agents": n, "rate_hz": rate, "duration": duration}
+    scenario = apply_overrides(load(ROOT / "configs" / "ch3_ring5.toml"), overrides)
+    design = design_on_the_fly(scenario, lambda _m: None)
+    rundir = workdir / f"ring{n}-{rate:g}hz"
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    info = launch(scenario, rundir, design.document, lambda _m: None, overrides, LaunchOptions())
+    wall = time.perf_counter() - t0
+    report = verify(rundir)
+    ticks = n * report["ticks_expected"]
+    cpu = [c for c in report["cpu_seconds"].values() if c is not None]
+    row = {"agents": n, "rate_hz": rate, "duration_s": duration, "late_ticks": report["late_ticks"],
+           "late_fraction": report["late_ticks"] / ticks, "cpu_per_agent": sum(cpu) / len(cpu) / duration if cpu else None,
+           "delay_error_ms": report["delay_error_ms"], "fidelity_deviation": report["fidelity_deviation"],
+           "verified": report["verified"], "barrier_s": info.get("barrier_seconds"), "wall_s": wall,
+           "wire_latency_ms": (report["wire"] or {}).get("latency_ms"), "load_avg_before": load_before}
+    d = row["delay_error_ms"]
+    say(f"  N = {n:3d} @ {rate:5.0f} Hz: late {100 * row['late_fraction']:6.2f} %  CPU/agent "
+        f"{100 * (row['cpu_per_agent'] or 0):5.1f} % of a core  delay err p50/p99/max {d['p50']:.3f}/{d['p99']:.3f}/"
+        f"{d['max']:.3f} ms  fidelity {row['fidelity_deviation']:.4f}  verified {row['verified']}  "
+        f"(barrier {row['barrier_s']:.1f} s)")
+    return row
+
+
+def bench_emulation(quick: bool, say) -> dict:
+    from agents.bench import _machine
+
+    duration = 5.0 if quick else 10.0
+    sizes = (5, 10, 20) if quick else (5, 10, 15, 20, 30, 40, 60)
+    say(f"machine: {_machine()}")
+    say(f"live thesis ring, {duration:g} s per row, late tick = woke > T/2 after its deadline, limit "
+        f"{100 * LATE_LIMIT:g} %:")
+    rows, largest = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in (100.0, 200.0):
+            largest[f"{rate:g}"] = None
+            for n in sizes:
+                row = emulation_row(n, rate, duration, Path(tmp), say)
+                rows.append(row)
+                if row["late_fraction"] > LATE_LIMIT or not row["verified"]:
+                    break
+                largest[f"{rate:g}"] = n
+    for rate, n in largest.items():
+        say(f"largest N with < {100 * LATE_LIMIT:g} % late ticks at {rate} Hz: {n}"
+            + (" (the largest size tried)" if n == sizes[-1] else ""))
+    return {"suite": "emulation", "quick": quick, "machine": _machine(), "late_limit": LATE_LIMIT,
+            "largest_agents": largest, "rows": rows}
