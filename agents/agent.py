@@ -3,13 +3,14 @@
     python -m agents.agent --rundir RUN --id I --port P --seed-port S --run-id R
 
 Reads RUN/scenario.toml and RUN/design.json, joins the run's Zenoh mesh, announces itself
-(liveliness), waits for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute
+(liveliness) once it has estimated its clock's offset from the launcher's reference clock, waits for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute
 deadlines, no busy wait). Each tick it publishes its output y_k = C x_k, reads the neighbours'
 delayed outputs through delay lines and its own from its own history, computes
     u_k = -F0 x_k + F1' y_i(t_k - tau_ii) - G' z_k + v_i,  z_k = sum_j (y_i(t_k - tau_ij) - y_j(t_k - tau_ij))
 ((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C), and integrates its plant exactly (zero-order
 hold) over the real elapsed time to the next tick (an overrun is counted and integrated over).
-Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
+If the launcher's liveliness token disappears (killed launcher) the agent stops within a tick and
+finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
 target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
 stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
 delay ages) for the recorder's live Rerun view, which no control law reads.
@@ -33,7 +34,7 @@ from agents.launch import load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
 from zennet import codec, delay_models, keys
-from zennet.clock import RunClock
+from zennet.clock import RunClock, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
 from zennet.session import declare_reliable_publisher, install_signal_handlers, open_session
@@ -58,6 +59,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--start-timeout", type=float, default=60.0)
+    p.add_argument("--clock-skew", type=float, default=0.0,
+                   help="fault injection: this agent's local clock runs SKEW seconds ahead")
     return p.parse_args(argv)
 
 
@@ -100,6 +103,13 @@ def main(argv=None) -> int:
     y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
     plant = ZohPlant(a, b)
     start = threading.Event()
+    launcher_gone = threading.Event()
+
+    def on_launcher(sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            launcher_gone.set()
     t0_box: list[float] = []
     clock_box: list[RunClock] = []
 
@@ -115,31 +125,45 @@ def main(argv=None) -> int:
     lock = receiver.lock
 
     net = scenario.network.session_config(args.port, args.seed_port)
-    stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0}
+    stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0, "stopped": None}
     phase = scenario.run.phase(i, scenario.graph.n)
     every = telemetry_every(rate)
     pos = list(scenario.agent.positions)
-    cpu0 = time.process_time()
+    cpu0 = None
     with open_session(net) as session:
         start_sub = session.declare_subscriber(keys.start(run), on_start)
         subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
         pub = declare_reliable_publisher(session, keys.output(run, i))
         tele = session.declare_publisher(keys.telemetry(run, i))
-        token = session.liveliness().declare_token(keys.alive(run, i))
-        recorder = None
+        watch = session.liveliness().declare_subscriber(keys.launcher_alive(run), on_launcher)
+        recorder = token = None
         try:
+            # the launcher's reference clock: run time is the same on every host up to the estimate's bound
+            try:
+                est = offset_with_retry(session, run, RunClock(t0=0.0, offset=args.clock_skew),
+                                        attempts=max(1, int(args.start_timeout / 4.2)))
+            except TimeoutError:
+                print(f"agent {i}: no reference clock from the launcher within {args.start_timeout} s", file=sys.stderr)
+                return 3
+            stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
+            token = session.liveliness().declare_token(keys.alive(run, i))
             if not start.wait(args.start_timeout):
                 print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
                 return 3
-            clock = RunClock(t0=t0_box[0])
+            clock = RunClock(t0=t0_box[0], offset=args.clock_skew + est.offset)
             recorder = McapRecorder(rundir / f"agent-{i}.mcap", "live", run, [i], scenario.source, design.document,
                                     clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
             _warm_up(plant, x, b.shape[1], period, codec.Sample(run, i, 0, 0.0, 0, tuple(c @ x), 0.0))
             clock_box.append(clock)
+            cpu0 = time.process_time()  # the run's CPU, from t0 on
             steps = int(round(duration * rate))
             t_prev = 0.0
             u = np.zeros(b.shape[1])
             for k in range(steps + 1):
+                if launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
+                    stats["stopped"] = "launcher lost"
+                    print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
+                    break
                 deadline = k * period + phase
                 wait = clock.to_local(deadline) - time.monotonic()
                 if wait > 0:
@@ -188,10 +212,12 @@ def main(argv=None) -> int:
             for s in subs:
                 s.undeclare()
             start_sub.undeclare()
+            watch.undeclare()
             pub.undeclare()
             tele.undeclare()
-            token.undeclare()
-            stats["cpu_seconds"] = time.process_time() - cpu0
+            if token is not None:
+                token.undeclare()
+            stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
             report = {"id": i, **stats, "drops": dict(receiver.drops),
                       "links": {str(j): dict(lines[j].counters) for j in neighbours}}
             (rundir / f"agent-{i}.json").write_text(json.dumps(report))

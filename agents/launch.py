@@ -23,6 +23,7 @@ from pathlib import Path
 
 from agents.scenario import Scenario
 from zennet import keys
+from zennet.clock import RunClock, serve_clock
 from zennet.session import free_port, install_signal_handlers, open_session
 
 START_MARGIN = 0.5  # seconds between the barrier and t0
@@ -51,6 +52,7 @@ class LaunchOptions:
     barrier_timeout: float = 60.0
     recorder: bool = True
     env: dict = field(default_factory=dict)
+    clock_skew: dict = field(default_factory=dict)  # fault injection: {agent: seconds its clock runs ahead}
 
 
 def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
@@ -95,12 +97,16 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
     with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
         token = None
         subs = [session.declare_subscriber(keys.all_telemetry(run_id), on_telemetry)]
+        if not opts.join:  # the run's reference clock (t0 is on it); agents estimate their offsets from it
+            subs.append(serve_clock(session, run_id, RunClock(t0=0.0)))
         try:
             if opts.join:
                 subs.append(session.declare_subscriber(keys.start(run_id), on_start))
             for i in local:
                 procs[i] = _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
-                                   "--seed-port", str(seed_port), "--run-id", run_id], rundir / f"agent-{i}.log", opts.env)
+                                   "--seed-port", str(seed_port), "--run-id", run_id,
+                                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
+                                  rundir / f"agent-{i}.log", opts.env)
             if opts.recorder and not opts.join:
                 recorder = _spawn(["agents.recorder", "--rundir", str(rundir), "--port", str(free_port()),
                                    "--seed-port", str(seed_port), "--run-id", run_id, "--rerun", opts.rerun],

@@ -5,7 +5,7 @@
 It subscribes to every output sample of the run and writes each one as received (its payload
 bytes, the sender's stamp = publish time, the receive time on its own run clock) to wire.mcap;
 it watches the agents' liveliness and records each appearance and disappearance as an event; and
-it logs the agents' decimated telemetry (position, input, delay ages, about 50 Hz) to Rerun,
+it stops with the launcher (SIGTERM, or its liveliness token gone); it logs the agents' decimated telemetry (position, input, delay ages, about 50 Hz) to Rerun,
 so that no agent spends its control period on visualisation. Zenoh callbacks only enqueue; the
 main thread writes. It stops on SIGTERM (sent by the launcher after the agents end) and always
 finishes its files.
@@ -68,6 +68,14 @@ def main(argv=None) -> int:
     def on_telemetry(sample) -> None:
         inbox.put(("tele", str(sample.key_expr), sample.payload.to_bytes(), now()))
 
+    launcher_gone = threading.Event()
+
+    def on_launcher(sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            launcher_gone.set()
+
     def on_alive(sample) -> None:
         import zenoh
 
@@ -88,10 +96,11 @@ def main(argv=None) -> int:
             subs = [session.declare_subscriber(keys.start(run), on_start),
                     session.declare_subscriber(keys.all_outputs(run), on_output),
                     session.declare_subscriber(keys.all_telemetry(run), on_telemetry),
-                    session.liveliness().declare_subscriber(keys.all_alive(run), on_alive, history=True)]
+                    session.liveliness().declare_subscriber(keys.all_alive(run), on_alive, history=True),
+                    session.liveliness().declare_subscriber(keys.launcher_alive(run), on_launcher)]
             token = session.liveliness().declare_token(keys.recorder_alive(run))
             try:
-                while True:
+                while not launcher_gone.is_set():  # a killed launcher would leave us running forever
                     try:
                         item = inbox.get(timeout=0.2)
                     except queue.Empty:

@@ -20,6 +20,8 @@ from designer.design import DELAY_METHODS, Chapter3Spec
 from designer.lqr import controllable
 
 MAX_FILE_BYTES = 1 << 20
+#: graph.n and --agents: dense N x N Laplacians; 5000 agents are 200 MB (benchmarked), 10^9 would not fit
+MAX_AGENTS = 5000
 CHAPTER4_METHODS = ("delay_independent", "delay_dependent_fixed", "delay_dependent_varying")
 DESIGN_METHODS = ("lqr_two_step",) + CHAPTER4_METHODS + ("delayed_output_feedback",)
 DESIGN_KEYS = {
@@ -344,6 +346,8 @@ def _graph(doc: dict) -> Graph:
     n = _int("graph.n", t["n"])
     if n < 2:
         raise ScenarioError(f"graph.n: a network needs at least 2 agents, got {n}")
+    if n > MAX_AGENTS:
+        raise ScenarioError(f"graph.n: at most {MAX_AGENTS} agents, got {n}")
     topo = _choice("graph.topology", t.get("topology", "ring"), graphs.TOPOLOGIES + ("laplacian",))
     if "edges" in t and topo != "edges":
         raise ScenarioError("graph.edges: only used with topology = \"edges\"; remove it or change topology")
@@ -643,8 +647,8 @@ def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
 
     if overrides.get("agents") is not None and overrides["agents"] != scenario.graph.n:
         n = overrides["agents"]
-        if n < 2:
-            raise ScenarioError("--agents: a network needs at least 2 agents")
+        if not 2 <= n <= MAX_AGENTS:
+            raise ScenarioError(f"--agents: give 2 to {MAX_AGENTS} agents, got {n}")
         if scenario.graph.topology in ("edges", "laplacian"):
             raise ScenarioError(f"--agents: graph.topology = \"{scenario.graph.topology}\" fixes N; "
                                 "use a named topology (ring, path, complete, star) to resize")

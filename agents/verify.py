@@ -158,6 +158,7 @@ def verify(rundir: Path) -> dict:
                 "file": "missing" if i not in all_logs else ("truncated, recovered" if log and log["recovered"]
                                                             else "complete"),
                 "counters_written": i in counters,
+                "stopped": counters.get(i, {}).get("stopped"),
                 "samples_used_by_others_only_in_wire_log": len(wire_only.get(i, ())),
                 "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
             }

@@ -76,3 +76,16 @@ def measure_offset(session, run_id: str, local: RunClock, exchanges: int = 8,
     if not samples:
         raise TimeoutError(f"no reply from the reference clock of run {run_id!r} within {timeout} s")
     return estimate_offset(samples)
+
+
+def offset_with_retry(session, run_id: str, local: RunClock, attempts: int = 20,
+                      wait: float = 0.2) -> OffsetEstimate:
+    """:func:`measure_offset`, retried while the reference clock is not up yet."""
+    import time
+
+    for _ in range(attempts):
+        try:
+            return measure_offset(session, run_id, local, exchanges=8, timeout=0.5)
+        except TimeoutError:
+            time.sleep(wait)
+    raise TimeoutError(f"no reference clock for run {run_id!r}")

@@ -11,6 +11,10 @@ Events, all counted in :attr:`DelayLine.counters`:
   an older sample was used;
 - ``lost``: dropped by the injected, seeded ``loss`` probability;
 - ``out_of_order``: a sequence number or sample time that does not increase (duplicates, rollbacks);
+- ``future``: a sample time more than ``MAX_FUTURE`` ahead of its receive time, rejected (a
+  hostile or broken timestamp would otherwise block every later sample as out of order);
+- ``ahead``: accepted samples stamped after their receive time: the sender's clock runs ahead of
+  the receiver's (an offset the clock estimate should remove);
 - ``stale``: reads while the neighbour has been silent for longer than ``stale_after``; the
   policy holds the last value or drops the link (value None).
 """
@@ -27,6 +31,8 @@ import numpy as np
 from zennet.codec import Sample
 
 POLICIES = ("hold", "drop")
+#: seconds a sample time may lie ahead of its receive time before it is rejected as ``future``
+MAX_FUTURE = 1.0
 #: sample times and t - tau are sums of float periods: a sample due exactly at t - tau may compare
 #: a few ulps late. Times this close count as equal (1 ns; nothing is used more than 1 ns early).
 TIME_EPS = 1e-9
@@ -51,7 +57,7 @@ class DelayLine:
     loss: float = 0.0
     seed: int = 0
     counters: dict = field(default_factory=lambda: {"received": 0, "late": 0, "lost": 0,
-                                                     "out_of_order": 0, "stale": 0})
+                                                     "out_of_order": 0, "future": 0, "ahead": 0, "stale": 0})
 
     def __post_init__(self) -> None:
         if self.stale_policy not in POLICIES:
@@ -69,9 +75,14 @@ class DelayLine:
         if self.loss and self._rng.random() < self.loss:
             self.counters["lost"] += 1
             return False
+        if not sample.t - recv_time <= MAX_FUTURE:
+            self.counters["future"] += 1
+            return False
         if sample.seq <= self._last_seq or (self._times and sample.t <= self._times[-1]):
             self.counters["out_of_order"] += 1
             return False
+        if sample.t > recv_time + TIME_EPS:
+            self.counters["ahead"] += 1
         self._last_seq = sample.seq
         self._last_recv = recv_time
         self.counters["received"] += 1

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from zennet import codec, keys
-from zennet.clock import RunClock, measure_offset, serve_clock
+from zennet.clock import RunClock, offset_with_retry, serve_clock
 from zennet.delay_line import DelayLine
 from zennet import delay_models
 from zennet.receiver import Receiver
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.sync_clock and args.id == 0:
                 queryable = serve_clock(session, args.run, RunClock(t0=0.0))  # raw reference time
             elif args.sync_clock:
-                est = _offset_with_retry(session, args.run)
+                est = offset_with_retry(session, args.run, RunClock(t0=0.0))
                 clock = RunClock(t0=args.t0, offset=est.offset)
                 clock_box[0] = clock
                 stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
@@ -117,16 +117,6 @@ def main(argv: list[str] | None = None) -> int:
                                          "gaps": _gaps(seqs[j])} for j in neighbours}}
         Path(args.out).write_text(json.dumps(report))
     return 0
-
-
-def _offset_with_retry(session, run_id: str, attempts: int = 20):
-    """The reference clock may not be up yet: retry for a few seconds."""
-    for _ in range(attempts):
-        try:
-            return measure_offset(session, run_id, RunClock(t0=0.0), exchanges=8, timeout=0.5)
-        except TimeoutError:
-            time.sleep(0.2)
-    raise TimeoutError(f"no reference clock for run {run_id!r}")
 
 
 def _gaps(seq: list[int]) -> int:

@@ -1,0 +1,121 @@
+"""Fault campaign on loopback with real processes: each case states what must happen and what the
+report must say."""
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from agents.cli import main
+from agents.recording import read_run
+from tests.agents.test_launch import CONFIG, ROOT, _launch_process, _wait_until_ticking, ring_design  # noqa: F401
+from tests.conftest import report_line
+from tests.processes import pids_with_args, wait_for
+
+
+def test_killed_launcher_the_agents_stop_within_two_seconds_and_keep_their_files(tmp_path, ring_design):  # noqa: F811
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "60")
+    _wait_until_ticking(run, 2.0)
+    agents = {i: pids_with_args("agents.agent", str(run), f"--id {i} ") for i in range(5)}
+    recorder = pids_with_args("agents.recorder", str(run))
+    assert all(len(p) == 1 for p in agents.values()) and len(recorder) == 1
+    killed = time.monotonic()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    gone = wait_for(lambda: not any(os.path.exists(f"/proc/{p[0]}") and _running(p[0]) for p in agents.values()),
+                    timeout=10, step=0.02)
+    elapsed = time.monotonic() - killed
+    assert gone, "agents still running 10 s after the launcher died"
+    report_line(f"killed launcher: every agent stopped {elapsed:.2f} s later")
+    assert elapsed < 2.0
+    assert wait_for(lambda: not _running(recorder[0]), timeout=10), "the recorder outlived the launcher"
+    for i in range(5):
+        rec = read_run(run / f"agent-{i}.mcap")
+        assert not rec.recovered and len(rec.t[i]) > 200  # finished properly, after some ticks
+        counters = json.loads((run / f"agent-{i}.json").read_text())
+        assert counters["stopped"] == "launcher lost" and counters["ticks"] == len(rec.t[i])
+    assert not read_run(run / "agent-0.mcap").recovered
+    # the run can still be verified afterwards: what was recorded is consistent, and incomplete
+    assert main(["replay", str(run), "--verify"]) == 1
+    report = json.loads((run / "report.json").read_text())
+    assert report["checks"]["control_law"] and report["checks"]["integrity"] and not report["checks"]["complete"]
+    assert {v["stopped"] for v in report["losses"].values()} == {"launcher lost"}
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1][0]
+    except (OSError, IndexError):
+        return False
+    return state not in "ZX"  # a zombie has exited (its parent, the launcher, is gone)
+
+
+def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design):  # noqa: F811
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "6")
+    _wait_until_ticking(run, 2.0)
+    recorder = pids_with_args("agents.recorder", str(run))
+    assert len(recorder) == 1
+    os.kill(recorder[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    report = json.loads((run / "report.json").read_text())
+    assert report["checks"]["complete"] and report["checks"]["control_law"] and report["checks"]["fidelity"]
+    assert report["launch"]["recorder_exit_code"] == -signal.SIGKILL
+    wire = report["wire"]
+    assert wire["recovered"] and wire["used_but_not_on_wire"] > 0  # the wire log stops at the kill ...
+    assert not report["checks"]["integrity"] and not report["verified"]  # ... and the report says so
+    for i in range(5):
+        assert len(read_run(run / f"agent-{i}.mcap").t[i]) == 6 * 200 + 1
+
+
+def _live(tmp_path: Path, design: Path, text: str | None = None, duration: float = 5.0, **options) -> dict:
+    """One live run (launch + verify, in-process launcher) of the ring scenario, edited by ``text``."""
+    from agents.designs import load_design
+    from agents.launch import LaunchOptions, launch
+    from agents.scenario import apply_overrides, parse
+    from agents.verify import verify
+
+    scenario = apply_overrides(parse(text or CONFIG.read_text(), base_dir=CONFIG.parent), {"duration": duration})
+    run = tmp_path / "run"
+    info = launch(scenario, run, load_design(design, scenario).document, lambda _m: None, {"duration": duration},
+                  LaunchOptions(rerun="off", **options))
+    return {**verify(run), "launch": info, "rundir": run}
+
+
+@pytest.mark.parametrize("loss", [0.01, 0.05, 0.20])
+def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, loss):  # noqa: F811
+    text = CONFIG.read_text().replace("per_link = false", f"per_link = false\nloss = {loss}")
+    report = _live(tmp_path, ring_design, text)
+    run = report["rundir"]
+    received = lost = 0
+    for i in range(5):
+        for link in json.loads((run / f"agent-{i}.json").read_text())["links"].values():
+            received += link["received"]
+            lost += link["lost"]
+    n = received + lost
+    assert report["lost_samples"] == lost and n >= 10 * (5 * 200)  # every arrival was either kept or lost
+    sigma = (loss * (1 - loss) / n) ** 0.5
+    assert abs(lost / n - loss) < 5 * sigma  # the seeded draw is the asked-for probability
+    # a lost sample is replaced by the last one kept (hold): the law, plant and causality still check out,
+    # the run converges, and the deviation from the loss-free reference grows with the loss
+    checks = report["checks"]
+    assert checks["control_law"] and checks["plant"] and checks["causality"] and checks["integrity"]
+    assert report["delay_error_ms"]["max"] > 0  # an older sample stood in
+    report_line(f"loss {100 * loss:g} %: lost {lost}/{n} arrivals, fidelity {report['fidelity_deviation']:.4f}, "
+                f"delay error p99/max {report['delay_error_ms']['p99']:.1f}/{report['delay_error_ms']['max']:.1f} ms")
+
+
+def test_a_neighbour_whose_clock_runs_50_ms_fast_is_corrected_by_the_offset_estimate(tmp_path, ring_design):  # noqa: F811
+    report = _live(tmp_path, ring_design, clock_skew={2: 0.05})
+    run = report["rundir"]
+    agent2 = json.loads((run / "agent-2.json").read_text())
+    assert agent2["clock_offset_s"] == pytest.approx(-0.05, abs=agent2["clock_error_bound_s"] + 1e-4)
+    for i in (1, 3):  # its neighbours see nothing from the future: the skew was estimated away
+        assert json.loads((run / f"agent-{i}.json").read_text())["links"]["2"]["ahead"] == 0
+    assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6  # ms: float round-off
+    report_line(f"agent 2's clock 50 ms fast: estimated offset {1e3 * agent2['clock_offset_s']:.3f} ms "
+                f"(bound {1e3 * agent2['clock_error_bound_s']:.3f} ms), delay error max {report['delay_error_ms']['max']:.1e} ms")
