@@ -95,6 +95,7 @@ def main(argv=None) -> int:
                          loss=scenario.delay.loss if j != i else 0.0, seed=scenario.run.seed * 7919 + i * 101 + j)
 
     lines = {j: line_for(j) for j in neighbours}
+    missing = {j: 0 for j in neighbours}  # ticks whose z_i lacked neighbour j's term
     own_line = line_for(i)  # the agent's own history, fed every tick, read at each link's delay
     x_init = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
     x = x_init[i].copy()
@@ -190,6 +191,8 @@ def main(argv=None) -> int:
                         mine = _or_history(own_line.value_at(t, tau=uj.target, prune=False), t, y_hist[i])
                         if uj.value is not None and mine.value is not None:
                             z += np.asarray(mine.value) - np.asarray(uj.value)
+                        else:  # no usable sample (a dropped stale link, nothing arrived): the term is left out
+                            missing[j] += 1
                         for who, got in ((j, uj), (i, mine)):
                             if got.value is not None:
                                 used.append(_used_record(who, got, t, j))
@@ -219,7 +222,7 @@ def main(argv=None) -> int:
                 token.undeclare()
             stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
             report = {"id": i, **stats, "drops": dict(receiver.drops),
-                      "links": {str(j): dict(lines[j].counters) for j in neighbours}}
+                      "links": {str(j): {**lines[j].counters, "missing": missing[j]} for j in neighbours}}
             (rundir / f"agent-{i}.json").write_text(json.dumps(report))
     return 0
 

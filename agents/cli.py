@@ -255,7 +255,7 @@ def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
     if not meta:
         raise ScenarioError(f"{files[0]}: not a zennet MCAP (no zennet.run metadata)")
     try:
-        scenario = parse(meta["scenario"], origin=str(files[0]))
+        scenario = parse(meta["scenario"], origin=str(files[0]), base_dir=rundir)
     except ScenarioError as exc:
         raise ScenarioError(f"{files[0]}: its recorded scenario no longer loads ({exc})") from exc
     merged = records[0]

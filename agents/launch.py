@@ -68,6 +68,7 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
     install_signal_handlers()
     rundir.mkdir(parents=True, exist_ok=True)
     (rundir / "scenario.toml").write_text(scenario.source)
+    scenario.copy_data_files(rundir)  # a delay trace, a Zenoh config: the agents read them there
     (rundir / "overrides.json").write_text(json.dumps(overrides or {}) + "\n")
     (rundir / "design.json").write_text(json.dumps(design_doc, indent=2) + "\n")
     run_id = opts.run_id or rundir.name.replace(".", "_")

@@ -200,6 +200,21 @@ class Scenario:
             max_evaluations=x["max_evaluations"], n_parts=x["n_parts"], objective=x["objective"],
             topology=self.graph.topology)
 
+    def data_files(self) -> list[str]:
+        """Files the scenario names, relative to its directory (validated to stay inside it)."""
+        import os
+
+        files = [self.delay.params["file"]] if self.delay.kind == "trace" else []
+        if self.network.config is not None:
+            files.append(os.path.relpath(self.network.config, self.base_dir))
+        return files
+
+    def copy_data_files(self, rundir: Path) -> None:
+        """Copy :meth:`data_files` into a run directory, so that its scenario.toml loads there."""
+        for name in self.data_files():
+            (rundir / name).parent.mkdir(parents=True, exist_ok=True)
+            (rundir / name).write_bytes((self.base_dir / name).read_bytes())
+
     def formation_states(self) -> np.ndarray | None:
         """Target states x_f (N x n) of a chapter 5 formation: positions set, every other state 0."""
         formation = self.design.extra.get("formation")

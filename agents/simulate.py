@@ -139,6 +139,7 @@ def sweep(scenario: Scenario, design: DesignedLaw, taus: np.ndarray, say) -> dic
 def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
          duration: float | None, sweep_spec: str | None, figures: bool, say) -> dict:
     outdir.mkdir(parents=True, exist_ok=True)
+    scenario.copy_data_files(outdir)
     design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
     (outdir / "design.json").write_text(json.dumps(design.document, indent=2) + "\n")
     if sweep_spec is not None:

@@ -88,6 +88,9 @@ def verify(rundir: Path) -> dict:
     interpolated = scenario.delay.interpolation == "linear"
     x_init = scenario.run.initial_states(n, scenario.agent.A.shape[0], scenario.agent.positions)
     stale_by_sender: dict[int, int] = {}
+    margin = design.exact_margin
+    beyond_t: set[float] = set()  # tick times whose target delay exceeded the exact margin
+    beyond_max = None
     for i, log in logs.items():
         offset = np.zeros(scenario.agent.B.shape[1]) if law.offsets is None else np.asarray(law.offsets[i])
         t, x, u, used = log["t"], log["x"], log["u"], log["used"]
@@ -98,6 +101,9 @@ def verify(rundir: Path) -> dict:
             for s in used[k]:
                 if s["sender"] != i:
                     errors.append(abs(s["age"] - s["target"]))
+                    if margin is not None and s["target"] > margin:
+                        beyond_t.add(round(float(t[k]), 9))
+                        beyond_max = max(beyond_max or 0.0, s["target"])
                     early += s["age"] < s["target"] - ROUND_OFF
                     if s.get("stale"):
                         stale += 1
@@ -202,6 +208,10 @@ def verify(rundir: Path) -> dict:
         "late_ticks": late_ticks, "lost_samples": lost, "stale_reads": stale, "early_uses": early,
         "max_abs_du": du_max, "max_rel_dx": dx_max, "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
         "missing_agents": missing, "losses": losses,
+        "beyond_margin": {"ticks": len(beyond_t), "first_t": min(beyond_t, default=None),
+                          "last_t": max(beyond_t, default=None), "max_target": beyond_max},
+        "missing_reads": sum(link.get("missing", 0) for cnt in counters.values()
+                             for link in cnt.get("links", {}).values()),
         "wire": None if wire is None else {
             "samples": len(wire_samples), "used_but_not_on_wire": not_in_wire, "recovered": wire[2],
             "events": wire[1],

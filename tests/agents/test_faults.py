@@ -119,3 +119,39 @@ def test_a_neighbour_whose_clock_runs_50_ms_fast_is_corrected_by_the_offset_esti
     assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6  # ms: float round-off
     report_line(f"agent 2's clock 50 ms fast: estimated offset {1e3 * agent2['clock_offset_s']:.3f} ms "
                 f"(bound {1e3 * agent2['clock_error_bound_s']:.3f} ms), delay error max {report['delay_error_ms']['max']:.1e} ms")
+
+
+def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):  # noqa: F811
+    """tau rises from 0.14 s to 0.30 s (above the exact margin 0.204 s) for half a second, at
+    |dtau/dt| = 0.5: the report counts the ticks that ran beyond the margin; the run recovers."""
+    burst = tmp_path / "cfg"
+    burst.mkdir()
+    (burst / "burst.csv").write_text("t,tau\n0,0.14\n1.0,0.14\n1.32,0.30\n1.82,0.30\n2.14,0.14\n60,0.14\n")
+    text = CONFIG.read_text().replace('kind = "fixed"                   # fixed | sinusoid | uniform | trace\ntau = 0.14',
+                                      'kind = "trace"\nfile = "burst.csv"')
+    assert 'file = "burst.csv"' in text
+    (burst / "s.toml").write_text(text)
+    from agents.designs import load_design
+    from agents.launch import LaunchOptions, launch
+    from agents.scenario import apply_overrides, load
+    from agents.verify import verify
+
+    scenario = apply_overrides(load(burst / "s.toml"), {"duration": 6.0})
+    run = tmp_path / "run"
+    launch(scenario, run, load_design(ring_design, scenario).document, lambda _m: None, {"duration": 6.0},
+           LaunchOptions(rerun="off"))
+    assert (run / "burst.csv").exists()  # the trace travels with the run
+    report = verify(run)
+    beyond = report["beyond_margin"]
+    margin = report["exact_margin"]
+    # independent count: the ticks whose target delay exceeds the margin, from the trace itself
+    import numpy as np
+
+    t = np.arange(6 * 200 + 1) / 200
+    tau = np.interp(t, [0, 1.0, 1.32, 1.82, 2.14, 60], [0.14, 0.14, 0.30, 0.30, 0.14, 0.14])
+    assert beyond["ticks"] == int(np.sum(tau > margin)) and beyond["max_target"] == pytest.approx(0.30)
+    assert beyond["first_t"] == pytest.approx(t[tau > margin][0]) and beyond["last_t"] == pytest.approx(t[tau > margin][-1])
+    assert report["checks"]["causality"] and report["checks"]["control_law"] and report["verified"]
+    report_line(f"delay burst to 0.30 s: {beyond['ticks']} ticks beyond the exact margin {margin:.4f} s "
+                f"({beyond['first_t']:.3f}-{beyond['last_t']:.3f} s), fidelity {report['fidelity_deviation']:.4f}, "
+                f"converged {report['converged']}")
