@@ -221,5 +221,10 @@ def verify(rundir: Path) -> dict:
         "checks": checks, "verified": all(checks.values()),
         "exact_margin": design.exact_margin, "agents": n, "ticks_expected": expected,
         "cpu_seconds": {str(i): cnt.get("cpu_seconds") for i, cnt in counters.items()},
+        # each agent's offset from the launcher's reference clock: the true applied delay error of a
+        # link j -> i is the measured one plus at most bound_i + bound_j
+        "clock": {str(i): {"offset_ms": 1e3 * cnt["clock_offset_s"], "bound_ms": 1e3 * cnt["clock_error_bound_s"]}
+                  for i, cnt in counters.items() if cnt.get("clock_offset_s") is not None},
+        "late_samples": sum(link.get("late", 0) for cnt in counters.values() for link in cnt.get("links", {}).values()),
         "degree": [len(graphs.neighbours(scenario.graph.laplacian, i)) for i in range(n)],
     }

@@ -4,7 +4,7 @@ import json
 
 from hypothesis import given, settings, strategies as st
 
-from zennet import codec, keys
+from zennet import keys
 from zennet.codec import CodecError, Sample, decode, encode
 from zennet.delay_line import DelayLine
 from zennet.delay_models import FixedDelay

@@ -1,0 +1,119 @@
+"""The thesis ring across emulated hosts: network namespaces, a Zenoh router between them, real
+netem delays. Skipped (with the reason) where namespaces cannot be made."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import report_line
+from tests.multihost.netns import delayed_link_b, three_hosts, unavailable_reason
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "ch3_ring5.toml"
+REASON = unavailable_reason()
+pytestmark = pytest.mark.skipif(REASON is not None, reason=f"multi-host emulation unavailable: {REASON}")
+
+
+@pytest.fixture(scope="module")
+def design(tmp_path_factory):
+    from agents.cli import main
+
+    out = tmp_path_factory.mktemp("d") / "design.json"
+    cfg = out.parent / "ring.toml"
+    cfg.write_text(CONFIG.read_text().replace('methods = ["implicit", "discretized", "descriptor", "exact"]',
+                                              'methods = ["exact"]'))
+    assert main(["design", str(cfg), "-o", str(out), "-q"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def hosts():
+    with three_hosts() as h:
+        router = subprocess.Popen(h.cmd(h.router, sys.executable, "-m", "agents.cli", "router",
+                                        "--listen", f"tcp/{h.router_a}:7447", "--listen", f"tcp/{h.router_b}:7447"),
+                                  cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert "listening" in router.stdout.readline()
+        yield h
+        router.terminate()
+        router.wait(timeout=10)
+
+
+def split_run(h, design: Path, workdir: Path, run_id: str, duration: float = 5.0, b_endpoint: str | None = None) -> dict:
+    """Agents 0-1 on host a (primary launcher), 2-4 on host b; merged and verified."""
+    from agents.cli import main
+
+    common = ["--design", str(design), "--run-id", run_id, "--duration", str(duration), "-q", "--rerun", "off"]
+    a = subprocess.Popen(h.cmd(h.a, sys.executable, "-m", "agents.cli", "launch", str(CONFIG), "-o",
+                               str(workdir / "a"), "--only-agents", "0,1", "--network", f"tcp/{h.router_a}:7447",
+                               *common), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    b = subprocess.Popen(h.cmd(h.b, sys.executable, "-m", "agents.cli", "launch", str(CONFIG), "-o",
+                               str(workdir / "b"), "--only-agents", "2,3,4", "--join", "--network",
+                               b_endpoint or f"tcp/{h.router_b}:7447", *common),
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err_b = b.communicate(timeout=180)
+    _, err_a = a.communicate(timeout=180)
+    assert a.returncode == 0 and b.returncode == 0, (err_a, err_b)
+    for i in (2, 3, 4):
+        for ext in ("mcap", "json"):
+            shutil.copy(workdir / "b" / f"agent-{i}.{ext}", workdir / "a")
+    main(["replay", str(workdir / "a"), "--verify"])
+    return json.loads((workdir / "a" / "report.json").read_text())
+
+
+def test_ring_across_hosts_converges_and_verifies(hosts, design, tmp_path):
+    report = split_run(hosts, design, tmp_path, "mh", duration=7.0)  # settles at 5.3 s
+    assert report["verified"] and report["converged"], report["checks"]
+    bounds = [c["bound_ms"] for c in report["clock"].values()]
+    offsets = [abs(c["offset_ms"]) for c in report["clock"].values()]
+    # one kernel, one CLOCK_MONOTONIC: the true offsets are 0, and every estimate is within its bound
+    assert len(bounds) == 5 and all(o <= b + 1e-3 for o, b in zip(offsets, bounds))
+    assert report["delay_error_ms"]["max"] < 1e-6 and report["late_samples"] == 0
+    report_line(f"across 3 namespaces via a router: fidelity {report['fidelity_deviation']:.4f}, clock bounds "
+                f"max {max(bounds):.3f} ms (true applied delay error <= {2 * max(bounds):.3f} ms), "
+                f"wire latency p99 {report['wire']['latency_ms']['p99']:.2f} ms")
+
+
+def _all_links(report_dir: Path) -> dict:
+    """Every link's counters, keyed (receiver, sender)."""
+    return {(i, int(j)): link for i in range(5)
+            for j, link in json.loads((report_dir / f"agent-{i}.json").read_text())["links"].items()}
+
+
+def _cross_host_links(report_dir: Path) -> dict:
+    """The link counters of the ring's two links that cross hosts, both ways."""
+    links = {}
+    for i, j in ((1, 2), (2, 1), (0, 4), (4, 0)):
+        links[(i, j)] = json.loads((report_dir / f"agent-{i}.json").read_text())["links"][str(j)]
+    return links
+
+
+def test_netem_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
+    h = hosts
+    with delayed_link_b(h, 60) as (endpoint, how):  # 60 ms each way (symmetric: the clock estimate stays unbiased)
+        report = split_run(h, design, tmp_path, "mh60", b_endpoint=endpoint)
+    latency = report["wire"]["latency_ms"]
+    assert latency["p50"] > 55  # the recorder (host a) sees b's samples 60 ms late ... (a's: ~0)
+    links = _cross_host_links(tmp_path / "a")
+    assert all(link["late"] == 0 for link in links.values())  # ... but 60 ms < tau = 140 ms
+    assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6, report["checks"]
+    report_line(f"{how}, 60 ms < tau: late samples 0, delay error max {report['delay_error_ms']['max']:.1e} ms, "
+                f"verified {report['verified']}")
+
+
+def test_netem_delay_above_tau_is_detected_as_late_samples(hosts, design, tmp_path):
+    h = hosts
+    with delayed_link_b(h, 200) as (endpoint, how):
+        report = split_run(h, design, tmp_path, "mh200", b_endpoint=endpoint)
+    links = _all_links(tmp_path / "a")
+    via_b = {k: v for k, v in links.items() if 2 in k or 3 in k or 4 in k}  # b's clients reach even each
+    assert all(link["late"] > 0.9 * link["received"] for link in via_b.values())  # other through the router
+    assert links[(0, 1)]["late"] == 0 and links[(1, 0)]["late"] == 0  # both on host a: undelayed
+    assert report["late_samples"] == sum(link["late"] for link in via_b.values())
+    assert report["delay_error_ms"]["max"] > 50  # an older sample had to stand in (about 200 - 140 ms)
+    assert report["checks"]["causality"]  # late, never early
+    report_line(f"{how}, 200 ms > tau: {report['late_samples']} late samples on the links through host b, "
+                f"delay error p99/max {report['delay_error_ms']['p99']:.1f}/{report['delay_error_ms']['max']:.1f} ms")
