@@ -78,13 +78,28 @@ def open_stream(mode: RerunMode, path: Path, run_id: str):
     rec.set_log_time_enabled(False)  # one timeline, sim_time, for live and replayed data alike
     rec.set_log_tick_enabled(False)
     sinks = [rr.FileSink(str(path))]
-    if mode.kind == "spawn":
-        rec.spawn(connect=False)
-        sinks.append(rr.GrpcSink(DEFAULT_URL))
+    if mode.kind == "spawn":  # our own viewer process, bound to loopback (rerun's default is 0.0.0.0)
+        import subprocess
+
+        from zennet.session import free_port
+
+        port = free_port()
+        subprocess.Popen(viewer_command(port), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
     elif mode.kind == "connect":
         sinks.append(rr.GrpcSink(mode.url))
     rec.set_sinks(*sinks, default_blueprint=blueprint())
     return rec
+
+
+def viewer_command(port: int, headless: bool = False) -> list[str]:
+    """The Rerun viewer (from the rerun-sdk wheel) listening on 127.0.0.1:port only; ``headless``
+    serves gRPC without a window."""
+    import sys
+
+    cmd = [sys.executable, "-m", "rerun", "--bind", "127.0.0.1", "--port", str(port)]
+    return cmd + ["--serve-grpc", "--headless"] if headless else cmd
 
 
 def blueprint():
