@@ -9,7 +9,9 @@ delayed outputs through delay lines and its own from its own history, computes
     u_k = -F0 x_k + F1' y_i(t_k - tau_ii) - G' z_k + v_i,  z_k = sum_j (y_i(t_k - tau_ij) - y_j(t_k - tau_ij))
 ((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C), and integrates its plant exactly (zero-order
 hold) over the real elapsed time to the next tick (an overrun is counted and integrated over).
-If the launcher's liveliness token disappears (killed launcher) the agent stops within a tick and
+A restarted agent (``--segment S``) rejoins a running run: t0 from the launcher's queryable, its plant
+from its last recorded state (its earlier processes' MCAPs, recovered), at the next tick ahead; its
+neighbours resume using it as soon as its samples arrive. If the launcher's liveliness token disappears (killed launcher) the agent stops within a tick and
 finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
 target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
 stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
@@ -28,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.designs import load_design
-from agents.recording import McapRecorder
+from agents.recording import McapRecorder, segment_name
 from agents.simulate import link_delay_models
 from agents.launch import load_run_scenario
 from designer import graphs
@@ -59,6 +61,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--start-timeout", type=float, default=60.0)
+    p.add_argument("--segment", type=int, default=0,
+                   help="restart count: a restarted agent rejoins the running run (files agent-<i>.r<S>.*)")
     p.add_argument("--clock-skew", type=float, default=0.0,
                    help="fault injection: this agent's local clock runs SKEW seconds ahead")
     return p.parse_args(argv)
@@ -148,19 +152,23 @@ def main(argv=None) -> int:
                 return 3
             stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
             token = session.liveliness().declare_token(keys.alive(run, i))
-            if not start.wait(args.start_timeout):
+            if not _wait_for_start(session, run, start, t0_box, args.start_timeout):
                 print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
                 return 3
             clock = RunClock(t0=t0_box[0], offset=args.clock_skew + est.offset)
-            recorder = McapRecorder(rundir / f"agent-{i}.mcap", "live", run, [i], scenario.source, design.document,
-                                    clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
+            k_first = 0
+            if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
+                x, k_first = _resume_point(rundir, i, args.segment, x, clock.now(), period, phase)
+                stats["rejoined_at_tick"] = k_first
+            recorder = McapRecorder(rundir / segment_name(i, args.segment, "mcap"), "live", run, [i], scenario.source,
+                                    design.document, clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
             _warm_up(plant, x, b.shape[1], period, codec.Sample(run, i, 0, 0.0, 0, tuple(c @ x), 0.0))
             clock_box.append(clock)
             cpu0 = time.process_time()  # the run's CPU, from t0 on
             steps = int(round(duration * rate))
-            t_prev = 0.0
+            t_prev = k_first * period + phase
             u = np.zeros(b.shape[1])
-            for k in range(steps + 1):
+            for k in range(k_first, steps + 1):
                 if launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
                     stats["stopped"] = "launcher lost"
                     print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
@@ -175,7 +183,7 @@ def main(argv=None) -> int:
                     stats["late_ticks"] += 1
                     stats["max_overrun_s"] = max(stats["max_overrun_s"], wake - deadline)
                 t = deadline
-                if k > 0:  # integrate the plant over the real elapsed step (ZOH of the last input)
+                if k > k_first:  # integrate the plant over the real elapsed step (ZOH of the last input)
                     x = plant.step(x, u, t - t_prev)
                 t_prev = t
                 y = c @ x
@@ -202,8 +210,14 @@ def main(argv=None) -> int:
                 u = -law.F0 @ x - g_out @ z + offset
                 if own_d.value is not None:
                     u = u + f1_out @ np.asarray(own_d.value)
-                recorder.tick(i, k, t, x, u, z, used,
-                              timing={"deadline": deadline, "wake": wake, "late": bool(late)})
+                try:
+                    recorder.tick(i, k, t, x, u, z, used,
+                                  timing={"deadline": deadline, "wake": wake, "late": bool(late)})
+                except OSError as exc:  # a full disk: stop; what is on disk stays readable (recovery)
+                    stats["stopped"] = f"recording failed: {exc.strerror or exc}"
+                    print(f"agent {i}: cannot write {recorder.path.name} ({exc.strerror or exc}); stopping at tick {k}",
+                          file=sys.stderr)
+                    break
                 stats["ticks"] += 1
                 if k % every == 0:
                     ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
@@ -211,7 +225,11 @@ def main(argv=None) -> int:
                                          "ages": ages, "late_ticks": stats["late_ticks"]}).encode())
         finally:
             if recorder is not None:
-                recorder.close()
+                try:
+                    recorder.close()
+                except OSError as exc:
+                    print(f"agent {i}: cannot finish {recorder.path.name} ({exc.strerror or exc}); "
+                          "zennet replay recovers it up to its last complete chunk", file=sys.stderr)
             for s in subs:
                 s.undeclare()
             start_sub.undeclare()
@@ -223,8 +241,39 @@ def main(argv=None) -> int:
             stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
             report = {"id": i, **stats, "drops": dict(receiver.drops),
                       "links": {str(j): {**lines[j].counters, "missing": missing[j]} for j in neighbours}}
-            (rundir / f"agent-{i}.json").write_text(json.dumps(report))
-    return 0
+            try:
+                (rundir / segment_name(i, args.segment, "json")).write_text(json.dumps(report))
+            except OSError as exc:
+                print(f"agent {i}: cannot write its counters ({exc.strerror or exc})", file=sys.stderr)
+                return 4
+    return 4 if stats["stopped"] and stats["stopped"].startswith("recording failed") else 0
+
+
+def _wait_for_start(session, run: str, start: threading.Event, t0_box: list, timeout: float) -> bool:
+    """t0 from the launcher's start message, or (a late or restarted agent) from its queryable."""
+    give_up = time.monotonic() + timeout
+    while not start.wait(0.5):
+        for reply in session.get(keys.start(run), timeout=0.5):
+            if reply.ok is not None and not start.is_set():
+                try:
+                    t0_box.append(float(json.loads(reply.ok.payload.to_bytes())["t0"]))
+                    start.set()
+                except (ValueError, KeyError, TypeError):
+                    pass
+        if time.monotonic() > give_up:
+            return start.is_set()
+    return True
+
+
+def _resume_point(rundir: Path, i: int, segment: int, x0: np.ndarray, now: float, period: float,
+                  phase: float) -> tuple[np.ndarray, int]:
+    """The last state recorded by this agent's earlier processes (recovered if they were killed),
+    and the first tick still ahead (half a second of margin for start-up)."""
+    from agents.recording import read_agent
+
+    got = read_agent(rundir, i)
+    x = x0 if got is None or i not in got[0].x else got[0].x[i][-1].copy()
+    return x, int(np.ceil((now + 0.5 - phase) / period))
 
 
 def _warm_up(plant: ZohPlant, x: np.ndarray, m: int, period: float, sample) -> None:

@@ -22,6 +22,14 @@ from designer.simulate import SimulationError
 EXIT_USAGE = 2
 
 
+def _write_text(path: Path, text: str) -> None:
+    """Write a run file; a failure names the file (a full disk, a read-only directory)."""
+    try:
+        path.write_text(text)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
+
+
 def _fmt(x: object, digits: int = 4) -> str:
     if x is None:
         return "-"
@@ -173,16 +181,17 @@ def cmd_launch(args: argparse.Namespace) -> int:
     rundir = Path(args.output or f"runs/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
     doc = load_design(Path(args.design), scenario).document if args.design else run_design(scenario, progress)
-    opts = LaunchOptions(rerun=args.rerun, only_agents=only, join=args.join, run_id=args.run_id)
+    opts = LaunchOptions(rerun=args.rerun, only_agents=only, join=args.join, run_id=args.run_id,
+                         restart=args.restart_dead)
     info = launch(scenario, rundir, doc, progress, overrides, opts)
     progress.clear()
-    (rundir / "launch.json").write_text(json.dumps(info, indent=2) + "\n")
+    _write_text(rundir / "launch.json", json.dumps(info, indent=2) + "\n")
     if args.join or (only is not None and len(only) < scenario.graph.n):
         print(f"wrote {rundir} (agents {list(info['local_agents'])}; verify where all agent-*.mcap files are, "
               "with zennet replay RUN --verify)")
         return 0 if not info["died"] and not info["interrupted"] else 1
     report = {**verify(rundir), "launch": info}
-    (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    _write_text(rundir / "report.json", json.dumps(report, indent=2) + "\n")
     if not args.quiet:
         print(_report_table(report))
         print(f"wrote {rundir}")
@@ -232,7 +241,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         launch_info = rundir / "launch.json"
         if launch_info.exists():
             report["launch"] = json.loads(launch_info.read_text())
-        (rundir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        _write_text(rundir / "report.json", json.dumps(report, indent=2) + "\n")
         print(_report_table(report))
         code = 0 if report["verified"] else 1
     return code
@@ -244,13 +253,14 @@ def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
     from dataclasses import replace as _replace
 
     from agents import rerun_view
-    from agents.recording import read_run
+    from agents.recording import live_agents, read_agent, read_run
     from agents.scenario import parse
 
-    files = sorted(rundir.glob("agent-*.mcap")) or sorted(rundir.glob("trajectory.mcap"))
+    ids = live_agents(rundir)
+    files = [rundir / f"agent-{i}.mcap" for i in ids] or sorted(rundir.glob("trajectory.mcap"))
     if not files:
         raise ScenarioError(f"{rundir}: no agent-*.mcap or trajectory.mcap to replay")
-    records = [read_run(f) for f in files]
+    records = [read_agent(rundir, i)[0] for i in ids] if ids else [read_run(files[0])]
     meta = records[0].metadata
     if not meta:
         raise ScenarioError(f"{files[0]}: not a zennet MCAP (no zennet.run metadata)")
@@ -261,7 +271,7 @@ def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
     merged = records[0]
     for r in records[1:]:
         merged = _replace(merged, **{k: {**getattr(merged, k), **getattr(r, k)}
-                                      for k in ("t", "x", "u", "z", "used", "timing")})
+                                      for k in ("t", "x", "u", "z", "used", "timing", "tick")})
     rec = rerun_view.open_stream(mode, out, f"{meta.get('run_id', rundir.name)}-replay")
     if rec is None:
         return {}
@@ -313,6 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="live view: save (run.rrd, default), spawn (local viewer), connect=URL, off")
     la.add_argument("--only-agents", default=None, metavar="IDS",
                     help="run only these agents here, e.g. 0,1 (the rest on other machines)")
+    la.add_argument("--restart-dead", action="store_true",
+                    help="restart an agent that dies mid-run; it rejoins and the replay marks the gap")
     la.add_argument("--join", action="store_true", help="another launcher publishes t0 and records the wire")
     la.add_argument("--run-id", default=None, help="the run's id, the same on every launcher of a split run")
     la.add_argument("--network", default=None, metavar="ENDPOINT",
@@ -359,6 +371,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("zennet: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a full disk, a read-only directory: one line, the files so far are kept
+        where = f"cannot write {exc.filename}: " if exc.filename else ""
+        print(f"zennet: error: {where}{exc.strerror or exc} (the run's other files are kept)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -53,6 +53,7 @@ class LaunchOptions:
     recorder: bool = True
     env: dict = field(default_factory=dict)
     clock_skew: dict = field(default_factory=dict)  # fault injection: {agent: seconds its clock runs ahead}
+    restart: bool = False  # restart an agent that dies mid-run (it rejoins; the replay marks the gap)
 
 
 def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
@@ -103,11 +104,16 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
         try:
             if opts.join:
                 subs.append(session.declare_subscriber(keys.start(run_id), on_start))
+            def start_agent(i: int, segment: int = 0) -> subprocess.Popen:
+                from agents.recording import segment_name
+
+                return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
+                               "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
+                               "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
+                              rundir / segment_name(i, segment, "log"), opts.env)
+
             for i in local:
-                procs[i] = _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
-                                   "--seed-port", str(seed_port), "--run-id", run_id,
-                                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
-                                  rundir / f"agent-{i}.log", opts.env)
+                procs[i] = start_agent(i)
             if opts.recorder and not opts.join:
                 recorder = _spawn(["agents.recorder", "--rundir", str(rundir), "--port", str(free_port()),
                                    "--seed-port", str(seed_port), "--run-id", run_id, "--rerun", opts.rerun],
@@ -125,12 +131,14 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
                 token = session.liveliness().declare_token(keys.launcher_alive(run_id))
                 t0 = time.monotonic() + START_MARGIN
                 payload = json.dumps({"t0": t0}).encode()
+                # late joiners and restarted agents ask for t0
+                subs.append(session.declare_queryable(keys.start(run_id), lambda q: q.reply(keys.start(run_id), payload)))
                 for _ in range(5):  # repeated: a subscriber that matched late still gets it
                     session.put(keys.start(run_id), payload)
                     time.sleep(0.05)
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; t0 in {START_MARGIN} s")
             info["t0_monotonic"] = t0
-            _wait(procs, t0, scenario.run.duration, late, info, say)
+            _wait(procs, t0, scenario.run.duration, late, info, say, start_agent if opts.restart else None)
         except SystemExit:
             info["interrupted"] = True
             say("interrupted: stopping every process (their files are kept)")
@@ -169,16 +177,26 @@ def _barrier(session, run_id: str, n: int, procs: dict, recorder, rundir: Path, 
     return time.monotonic() - start
 
 
-def _wait(procs: dict, t0: float, duration: float, late: dict, info: dict, say) -> None:
-    """Until every local agent has exited; deaths mid-run are noted, the others go on."""
+def _wait(procs: dict, t0: float, duration: float, late: dict, info: dict, say, restart=None) -> None:
+    """Until every local agent has exited; deaths mid-run are noted (and with ``restart`` the agent
+    is started again to rejoin), the others go on."""
     end = t0 + duration
+    segments = {i: 0 for i in procs}
+    info.setdefault("restarts", [])
     while any(p.poll() is None for p in procs.values()):
         now = time.monotonic()
-        for i, p in procs.items():
+        for i, p in list(procs.items()):
             code = p.poll()
             if code is not None and i not in info["died"] and code != 0:
                 info["died"][i] = {"exit_code": code, "run_time": now - t0}
                 say(f"agent {i} died (exit code {code}) at run time {now - t0:.2f} s; the others go on")
+                if restart is not None and now < end - 1.0:
+                    segments[i] += 1
+                    procs[i] = restart(i, segments[i])
+                    info["restarts"].append({"agent": i, "segment": segments[i], "run_time": now - t0,
+                                             "exit_code": code})
+                    del info["died"][i]
+                    say(f"agent {i} restarted (segment {segments[i]})")
         alive = sum(p.poll() is None for p in procs.values())
         say(f"  run time {max(0.0, min(duration, now - t0)):.1f}/{duration:g} s, agents running {alive}/{len(procs)}, "
             f"late ticks {sum(late.values())}")

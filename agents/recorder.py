@@ -108,22 +108,28 @@ def main(argv=None) -> int:
                     _handle(item, run, wire, rec, end, stats)
             except SystemExit:
                 pass
+            except OSError as exc:  # a full disk: stop recording; the agents' own files go on
+                stats["error"] = f"cannot write wire.mcap ({exc.strerror or exc})"
+                print(f"recorder: {stats['error']}; stopping", file=sys.stderr)
             finally:
-                while True:  # what already arrived is written too
+                while "error" not in stats:  # what already arrived is written too
                     try:
                         _handle(inbox.get_nowait(), run, wire, rec, end, stats)
-                    except queue.Empty:
+                    except (queue.Empty, OSError):
                         break
                 token.undeclare()
                 for s in subs:
                     s.undeclare()
     finally:
-        wire.close()
+        try:
+            wire.close()
+            (rundir / "recorder.json").write_text(json.dumps(stats) + "\n")
+        except OSError as exc:
+            print(f"recorder: cannot finish its files ({exc.strerror or exc})", file=sys.stderr)
         if rec is not None:
             rec.flush()
             rec.disconnect()
-        (rundir / "recorder.json").write_text(json.dumps(stats) + "\n")
-    return 0
+    return 1 if "error" in stats else 0
 
 
 def _handle(item, run: str, wire: McapFile, rec, end: float, stats: dict) -> None:

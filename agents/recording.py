@@ -176,6 +176,7 @@ class RunRecord:
     used: dict[int, list[dict]]
     timing: dict[int, list[dict | None]]
     recovered: bool = False
+    tick: dict[int, np.ndarray] | None = None  # tick indices (a rejoined agent's start after a gap)
 
 
 def _floats(v) -> list[float]:
@@ -241,4 +242,46 @@ def read_run(path: str | Path) -> RunRecord:
               for key in ("t", "x", "u", "z")}
     used = {i: [d["used"] for d in rows] for i, rows in ticks.items()}
     timing = {i: [d.get("timing") for d in rows] for i, rows in ticks.items()}
-    return RunRecord(meta, arrays["t"], arrays["x"], arrays["u"], arrays["z"], used, timing, recovered)
+    tick = {i: np.array([d["tick"] for d in rows], int) for i, rows in ticks.items()}
+    return RunRecord(meta, arrays["t"], arrays["x"], arrays["u"], arrays["z"], used, timing, recovered, tick)
+
+
+def segment_name(agent: int, segment: int, ext: str) -> str:
+    """agent-<i>.<ext> for an agent's first process, agent-<i>.r<S>.<ext> after S restarts."""
+    return f"agent-{agent}.{ext}" if segment == 0 else f"agent-{agent}.r{segment}.{ext}"
+
+
+def segment_paths(rundir: Path, agent: int, ext: str) -> list[Path]:
+    """The files of one agent's processes, in order."""
+    out, s = [], 0
+    while True:
+        path = Path(rundir) / segment_name(agent, s, ext)
+        if path.exists():
+            out.append(path)
+        elif s > 0:
+            return out
+        s += 1
+
+
+def live_agents(rundir: Path) -> list[int]:
+    """The agent ids with at least one MCAP file in a live run directory."""
+    import re
+
+    ids = {int(m.group(1)) for p in Path(rundir).glob("agent-*.mcap") if (m := re.match(r"agent-(\d+)\.", p.name))}
+    return sorted(ids)
+
+
+def read_agent(rundir: Path, agent: int) -> tuple[RunRecord, int] | None:
+    """One agent's ticks over all its processes (a restarted agent's segments concatenated, gaps
+    included), and how many segment files held a complete tick; None without any file."""
+    paths = segment_paths(rundir, agent, "mcap")
+    if not paths:
+        return None
+    parts = [r for r in (read_run(p) for p in paths) if agent in r.t and len(r.t[agent])]
+    if not parts:
+        return RunRecord(read_run(paths[0]).metadata, {}, {}, {}, {}, {}, {}, True, {}), 0
+    cat = {key: {agent: np.concatenate([getattr(r, key)[agent] for r in parts])} for key in ("t", "x", "u", "z", "tick")}
+    return RunRecord(parts[0].metadata, cat["t"], cat["x"], cat["u"], cat["z"],
+                     {agent: [u for r in parts for u in r.used[agent]]},
+                     {agent: [m for r in parts for m in r.timing[agent]]},
+                     any(r.recovered for r in parts) or len(parts) < len(paths), cat["tick"]), len(parts)

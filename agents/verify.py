@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.designs import load_design
-from agents.recording import read_messages, read_run
+from agents.recording import read_agent, read_messages, segment_paths
 from agents.launch import load_run_scenario
 from designer import graphs, metrics
 from designer.discretize import ZohPlant
@@ -39,17 +39,36 @@ ROUND_OFF = 1e-9
 
 
 def _agent_logs(rundir: Path, n: int) -> dict[int, dict]:
+    """Per agent, its segments' ticks in order (None: files without a complete tick)."""
     out = {}
     for i in range(n):
-        path = rundir / f"agent-{i}.mcap"
-        if path.exists():
-            rec = read_run(path)
-            if i in rec.t:
-                out[i] = {"t": rec.t[i], "x": rec.x[i], "u": rec.u[i], "z": rec.z[i], "used": rec.used[i],
-                          "recovered": rec.recovered}
-            else:
-                out[i] = None  # a file with no complete tick in it
+        got = read_agent(rundir, i)
+        if got is None:
+            continue
+        rec, parts = got
+        if i not in rec.t:
+            out[i] = None
+            continue
+        out[i] = {"t": rec.t[i], "x": rec.x[i], "u": rec.u[i], "z": rec.z[i], "tick": rec.tick[i],
+                  "used": rec.used[i], "recovered": rec.recovered, "segments": parts,
+                  "row": {int(k): row for row, k in enumerate(rec.tick[i])}}
     return out
+
+
+def _counters(rundir: Path, i: int) -> dict | None:
+    """agent-<i>.json, summed over the agent's segments (None: none written)."""
+    docs = [json.loads(p.read_text()) for p in segment_paths(rundir, i, "json")]
+    if not docs:
+        return None
+    merged = dict(docs[-1])
+    for key in ("ticks", "late_ticks", "cpu_seconds"):
+        merged[key] = sum(d.get(key) or 0 for d in docs)
+    links: dict = {}
+    for d in docs:
+        for j, link in d.get("links", {}).items():
+            links[j] = {k: links.get(j, {}).get(k, 0) + v for k, v in link.items()}
+    merged["links"], merged["segments_written"] = links, len(docs)
+    return merged
 
 
 def wire_log(rundir: Path) -> tuple[dict[tuple[int, int], dict], list[dict], bool] | None:
@@ -88,6 +107,7 @@ def verify(rundir: Path) -> dict:
     interpolated = scenario.delay.interpolation == "linear"
     x_init = scenario.run.initial_states(n, scenario.agent.A.shape[0], scenario.agent.positions)
     stale_by_sender: dict[int, int] = {}
+    gaps: list[dict] = []
     margin = design.exact_margin
     beyond_t: set[float] = set()  # tick times whose target delay exceeded the exact margin
     beyond_max = None
@@ -117,11 +137,12 @@ def verify(rundir: Path) -> dict:
                         c @ x_init[s["sender"]], np.asarray(s["value"])))
                     continue
                 seq, sender = s["seq"], logs.get(s["sender"])
-                in_sender = sender is not None and seq < len(sender["t"])
+                row = None if sender is None else sender["row"].get(seq)
+                in_sender = row is not None
                 if in_sender:
-                    ok = sender["t"][seq] == s["sample_time"]
+                    ok = sender["t"][row] == s["sample_time"]
                     if ok and not interpolated:  # held samples are used as sent, bit for bit
-                        ok = np.array_equal(c @ sender["x"][seq], np.asarray(s["value"]))
+                        ok = np.array_equal(c @ sender["x"][row], np.asarray(s["value"]))
                     integrity_bad += not ok
                 if s["sender"] != i and wire is not None:
                     w = wire_samples.get((s["sender"], seq))
@@ -142,14 +163,17 @@ def verify(rundir: Path) -> dict:
             if own_d is not None:
                 u_re = u_re + f1_out @ own_d
             du_max = max(du_max, float(np.max(np.abs(u_re - u[k]))))
-            if k + 1 < len(t):
+            if k + 1 < len(t) and log["tick"][k + 1] != log["tick"][k] + 1:  # a restart: the gap
+                gaps.append({"agent": i, "from_t": float(t[k]), "to_t": float(t[k + 1]),
+                             "ticks_missing": int(log["tick"][k + 1] - log["tick"][k] - 1)})
+            elif k + 1 < len(t):
                 x_re = plant.step(x[k], u[k], t[k + 1] - t[k])
                 dx_max = max(dx_max, float(np.max(np.abs(x_re - x[k + 1])) / max(1.0, np.max(np.abs(x[k])))))
     counters = {}
-    for i in range(n):  # the agents' own counters (a killed agent wrote none)
-        path = rundir / f"agent-{i}.json"
-        if path.exists():
-            counters[i] = json.loads(path.read_text())
+    for i in range(n):  # the agents' own counters (a killed process wrote none)
+        merged = _counters(rundir, i)
+        if merged is not None:
+            counters[i] = merged
     lost = sum(link.get("lost", 0) for cnt in counters.values() for link in cnt.get("links", {}).values())
     late_ticks = sum(cnt.get("late_ticks", 0) for cnt in counters.values())
     expected = int(round(scenario.run.duration * scenario.run.rate_hz)) + 1
@@ -164,6 +188,7 @@ def verify(rundir: Path) -> dict:
                 "file": "missing" if i not in all_logs else ("truncated, recovered" if log and log["recovered"]
                                                             else "complete"),
                 "counters_written": i in counters,
+                "segments": 0 if not log else log["segments"],
                 "stopped": counters.get(i, {}).get("stopped"),
                 "samples_used_by_others_only_in_wire_log": len(wire_only.get(i, ())),
                 "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
@@ -207,7 +232,7 @@ def verify(rundir: Path) -> dict:
                            "max": float(err.max())},
         "late_ticks": late_ticks, "lost_samples": lost, "stale_reads": stale, "early_uses": early,
         "max_abs_du": du_max, "max_rel_dx": dx_max, "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
-        "missing_agents": missing, "losses": losses,
+        "missing_agents": missing, "losses": losses, "gaps": gaps,
         "beyond_margin": {"ticks": len(beyond_t), "first_t": min(beyond_t, default=None),
                           "last_t": max(beyond_t, default=None), "max_target": beyond_max},
         "missing_reads": sum(link.get("missing", 0) for cnt in counters.values()

@@ -155,3 +155,67 @@ def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):  # 
     report_line(f"delay burst to 0.30 s: {beyond['ticks']} ticks beyond the exact margin {margin:.4f} s "
                 f"({beyond['first_t']:.3f}-{beyond['last_t']:.3f} s), fidelity {report['fidelity_deviation']:.4f}, "
                 f"converged {report['converged']}")
+
+
+def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(tmp_path, ring_design):  # noqa: F811
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "10", "--restart-dead")
+    _wait_until_ticking(run, 2.5)
+    victim = pids_with_args("agents.agent", str(run), "--id 2 ")
+    assert len(victim) == 1
+    os.kill(victim[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    report = json.loads((run / "report.json").read_text())
+    restarts = report["launch"]["restarts"]
+    assert [r["agent"] for r in restarts] == [2] and restarts[0]["exit_code"] == -signal.SIGKILL
+    assert (run / "agent-2.r1.mcap").exists() and (run / "agent-2.r1.json").exists()
+    (gap,) = report["gaps"]
+    assert gap["agent"] == 2 and gap["ticks_missing"] > 0 and gap["to_t"] > gap["from_t"]
+    loss = report["losses"]["2"]
+    expected = 10 * 200 + 1
+    assert loss["ticks_logged"] + gap["ticks_missing"] == expected  # every tick is logged or in the gap
+    assert loss["segments"] == 2 and set(report["losses"]) == {"2"}
+    # its neighbours held it (stale) during the gap, then used its new samples again
+    for i in (1, 3):
+        rec = read_run(run / f"agent-{i}.mcap")
+        after = [u for t, used in zip(rec.t[i], rec.used[i]) if t > gap["to_t"] + 0.5 for u in used
+                 if u["sender"] == 2]
+        assert after and all(not u["stale"] for u in after) and max(u["seq"] for u in after) > gap["to_t"] * 200
+    checks = report["checks"]
+    assert checks["control_law"] and checks["plant"] and checks["causality"] and checks["integrity"]
+    assert not checks["complete"] and not report["verified"]
+    report_line(f"kill -9 + restart of agent 2: gap {gap['from_t']:.2f}-{gap['to_t']:.2f} s "
+                f"({gap['ticks_missing']} ticks), rejoined; converged {report['converged']}")
+
+
+def test_a_full_disk_stops_recording_with_a_clear_error_and_keeps_the_files_readable(tmp_path, ring_design):  # noqa: F811
+    import subprocess
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(disk)], capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
+    try:
+        run = disk / "run"
+        proc = _launch_process(run, ring_design, "--duration", "10")
+        out, err = proc.communicate(timeout=180)
+        assert proc.returncode != 0
+        lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+        assert len(lines) == 1 and "No space left on device" in lines[0] and "Traceback" not in err, err
+        assert "cannot write " + str(run) in lines[0]  # it names the file
+        ticks = []
+        for i in range(5):
+            log = (run / f"agent-{i}.log").read_text() if (run / f"agent-{i}.log").exists() else ""
+            assert "Traceback" not in log, log
+            if (run / f"agent-{i}.mcap").exists():
+                rec = read_run(run / f"agent-{i}.mcap")  # readable, whatever point the disk filled at
+                ticks.append(len(rec.t.get(i, [])))
+        assert ticks and max(ticks) > 0 and all(t < 10 * 200 + 1 for t in ticks)
+        # (the agents' own one-line messages went to their logs on the same full disk)
+        report_line(f"full disk (600 KiB): launch stopped with one line ({lines[0][:60]}...), MCAPs readable with "
+                    f"{ticks} ticks")
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
