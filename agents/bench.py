@@ -256,6 +256,10 @@ def main(args: argparse.Namespace) -> int:
         from agents.bench_emulation import bench_emulation
 
         result = bench_emulation(args.quick, say)
+    elif args.suite == "soak":
+        from agents.bench_soak import bench_soak
+
+        result = bench_soak(args.quick, say)
     else:
         result = bench_network(args.quick, say) if args.suite == "network" else bench_designer(args.quick, say)
     out = Path(args.output or f"bench-{args.suite}.json")

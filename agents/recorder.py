@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     topics[EVENTS_TOPIC] = "zennet.Event"
     wire = McapFile(rundir / "wire.mcap", "wire", run, range(n), topics, scenario.source, design_doc,
                     clock="recorder's run clock: seconds since t0 on CLOCK_MONOTONIC")
-    rec = rerun_view.open_stream(mode, rundir / "run.rrd", run)
+    rec = rerun_view.open_stream(mode, rundir / "run.rrd", run, footer=False)
     if rec is not None:
         rerun_view.log_design(rec, design_doc)
     net = scenario.network.session_config(args.port, args.seed_port)

@@ -67,9 +67,11 @@ def age_entity(i: int, j: int) -> str:
     return f"plots/delay_age/{i}/{j}"
 
 
-def open_stream(mode: RerunMode, path: Path, run_id: str):
+def open_stream(mode: RerunMode, path: Path, run_id: str, footer: bool = True):
     """A RecordingStream with recording id ``run_id`` (one per run) on the mode's sinks, with the
-    view's blueprint; None for ``off``."""
+    view's blueprint; None for ``off``. ``footer=False`` for long live streams: the file sink's
+    footer keeps per-chunk metadata in memory for the whole run (measured: the recorder grew by
+    MBs per minute); `rerun rrd optimize` can add it afterwards."""
     if mode.kind == "off":
         return None
     import rerun as rr
@@ -77,7 +79,7 @@ def open_stream(mode: RerunMode, path: Path, run_id: str):
     rec = rr.RecordingStream(APP_ID, recording_id=run_id)
     rec.set_log_time_enabled(False)  # one timeline, sim_time, for live and replayed data alike
     rec.set_log_tick_enabled(False)
-    sinks = [rr.FileSink(str(path))]
+    sinks = [rr.FileSink(str(path), write_footer=footer)]
     if mode.kind == "spawn":  # our own viewer process, bound to loopback (rerun's default is 0.0.0.0)
         import subprocess
 

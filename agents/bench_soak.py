@@ -1,0 +1,133 @@
+"""``zennet bench soak``: a long live run under random kills and restarts.
+
+10 agents at 100 Hz for 10 minutes (``--quick``: 5 agents, 2 minutes); every 30 s one agent,
+chosen at random (seeded), is SIGKILLed and the launcher restarts it (``restart`` option: it
+rejoins and the replay marks the gap). Every 5 s the resident memory of every process of the run
+is sampled from /proc. Reported: the memory slope per process (least squares after the first
+minute of each process's life, KiB per minute; flat means no leak), whether every agent was still ticking at the end (no
+deadlock: each agent's last segment reaches the last tick), and the verification of the run
+directory (every check but completeness, which the kills break on purpose).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run_pids(rundir: Path) -> dict[str, int]:
+    """PIDs of the run's agent and recorder processes, by role (agent-<i>, recorder)."""
+    out = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            args = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        argv = [a.decode(errors="replace") for a in args]
+        if str(rundir) not in argv:
+            continue
+        if "agents.agent" in argv:
+            out[f"agent-{argv[argv.index('--id') + 1]}"] = int(proc.name)
+        elif "agents.recorder" in argv:
+            out["recorder"] = int(proc.name)
+    return out
+
+
+def _rss_kib(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def bench_soak(quick: bool, say, seed: int = 7) -> dict:
+    from agents.bench import _machine
+    from agents.launch import LaunchOptions, launch
+    from agents.scenario import apply_overrides, load
+    from agents.simulate import design_on_the_fly
+    from agents.verify import verify
+
+    n, rate, duration, every = (5, 100.0, 120.0, 30.0) if quick else (10, 100.0, 600.0, 30.0)
+    overrides = {"agents": n, "rate_hz": rate, "duration": duration}
+    scenario = apply_overrides(load(ROOT / "configs" / "ch3_ring5.toml"), overrides)
+    design = design_on_the_fly(scenario, lambda _m: None)
+    say(f"machine: {_machine()}")
+    say(f"soak: {n} agents at {rate:g} Hz for {duration:g} s, a random agent killed every {every:g} s")
+    rng = random.Random(seed)
+    samples: dict[str, list[tuple[float, float]]] = {}  # role -> (run seconds, RSS KiB), per process
+    kills: list[dict] = []
+    stop = threading.Event()
+    with tempfile.TemporaryDirectory() as tmp:
+        rundir = Path(tmp) / "soak"
+
+        def watch() -> None:
+            start = None
+            next_kill = None
+            while not stop.wait(5.0):
+                pids = _run_pids(rundir)
+                if len([r for r in pids if r.startswith("agent-")]) < n:
+                    continue  # not started yet, or an agent between kill and restart
+                start = start or time.monotonic()
+                now = time.monotonic() - start
+                for role, pid in pids.items():
+                    rss = _rss_kib(pid)
+                    if rss is not None:
+                        samples.setdefault(f"{role}@{pid}", []).append((now, rss))
+                next_kill = next_kill or every
+                if now >= next_kill and now < duration - every / 2:
+                    victim = f"agent-{rng.randrange(n)}"
+                    os.kill(pids[victim], signal.SIGKILL)
+                    kills.append({"agent": victim, "run_time": now})
+                    say(f"  t = {now:5.0f} s: killed {victim}")
+                    next_kill += every
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        t0 = time.perf_counter()
+        info = launch(scenario, rundir, design.document, lambda _m: None, overrides,
+                      LaunchOptions(rerun="save", restart=True, barrier_timeout=120.0))
+        wall = time.perf_counter() - t0
+        stop.set()
+        watcher.join()
+        report = verify(rundir)
+        expected_last = int(round(duration * rate))
+        from agents.recording import read_agent
+
+        last_ticks = {i: int(read_agent(rundir, i)[0].tick[i][-1]) for i in range(n)}
+    slopes = {}
+    for key, pts in samples.items():  # each process from its own second minute on (warm-up excluded)
+        arr = np.array([p for p in pts if p[0] >= pts[0][0] + 60.0])
+        if len(arr) >= 4:
+            slopes[key] = float(np.polyfit(arr[:, 0] / 60.0, arr[:, 1], 1)[0])  # KiB per minute
+    rss_end = {k: v[-1][1] for k, v in samples.items()}
+    checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
+    result = {
+        "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
+        "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall,
+        "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
+        "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
+        "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
+        "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
+    }
+    say(f"kills {len(kills)}, restarts {len(result['restarts'])}, gaps {len(report['gaps'])}; every agent ticking "
+        f"at the end: {result['no_deadlock']}; checks {checks}")
+    agent_slopes = [v for k, v in slopes.items() if k.startswith("agent-")]
+    if agent_slopes:
+        say(f"memory slope per process after the first minute: agents median {np.median(agent_slopes):+.1f}, max |.| "
+            f"{max(abs(v) for v in agent_slopes):.1f} KiB/min; recorder "
+            + ", ".join(f"{v:+.1f}" for k, v in slopes.items() if k.startswith("recorder")) + " KiB/min")
+    return result
