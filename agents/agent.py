@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -32,7 +31,7 @@ import numpy as np
 from agents.designs import load_design
 from agents.recording import McapRecorder, segment_name
 from agents.simulate import link_delay_models
-from agents.launch import load_run_scenario
+from agents.launch import StartSignal, load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
 from zennet import codec, delay_models, keys
@@ -107,24 +106,8 @@ def main(argv=None) -> int:
     # every agent knows the initial states from the scenario, so no sample is needed for it
     y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
     plant = ZohPlant(a, b)
-    start = threading.Event()
-    launcher_gone = threading.Event()
-
-    def on_launcher(sample) -> None:
-        import zenoh
-
-        if sample.kind == zenoh.SampleKind.DELETE:
-            launcher_gone.set()
-    t0_box: list[float] = []
+    signal = StartSignal()
     clock_box: list[RunClock] = []
-
-    def on_start(sample) -> None:
-        if not start.is_set():
-            try:
-                t0_box.append(float(json.loads(sample.payload.to_bytes())["t0"]))
-                start.set()
-            except (ValueError, KeyError, TypeError):
-                pass
 
     receiver = Receiver(run, lines, lambda: clock_box[0].now() if clock_box else None, dim=c.shape[0])
     lock = receiver.lock
@@ -136,11 +119,10 @@ def main(argv=None) -> int:
     pos = list(scenario.agent.positions)
     cpu0 = None
     with open_session(net) as session:
-        start_sub = session.declare_subscriber(keys.start(run), on_start)
+        start_subs = signal.declare(session, run)
         subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
         pub = declare_reliable_publisher(session, keys.output(run, i))
         tele = session.declare_publisher(keys.telemetry(run, i))
-        watch = session.liveliness().declare_subscriber(keys.launcher_alive(run), on_launcher)
         recorder = token = None
         try:
             # the launcher's reference clock: run time is the same on every host up to the estimate's bound
@@ -152,10 +134,10 @@ def main(argv=None) -> int:
                 return 3
             stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
             token = session.liveliness().declare_token(keys.alive(run, i))
-            if not _wait_for_start(session, run, start, t0_box, args.start_timeout):
+            if not signal.wait(session, run, args.start_timeout):
                 print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
                 return 3
-            clock = RunClock(t0=t0_box[0], offset=args.clock_skew + est.offset)
+            clock = RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
             k_first = 0
             if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
                 x, k_first = _resume_point(rundir, i, args.segment, x, clock.now(), period, phase)
@@ -169,7 +151,7 @@ def main(argv=None) -> int:
             t_prev = k_first * period + phase
             u = np.zeros(b.shape[1])
             for k in range(k_first, steps + 1):
-                if launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
+                if signal.launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
                     stats["stopped"] = "launcher lost"
                     print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
                     break
@@ -232,8 +214,8 @@ def main(argv=None) -> int:
                           "zennet replay recovers it up to its last complete chunk", file=sys.stderr)
             for s in subs:
                 s.undeclare()
-            start_sub.undeclare()
-            watch.undeclare()
+            for s in start_subs:
+                s.undeclare()
             pub.undeclare()
             tele.undeclare()
             if token is not None:
@@ -247,22 +229,6 @@ def main(argv=None) -> int:
                 print(f"agent {i}: cannot write its counters ({exc.strerror or exc})", file=sys.stderr)
                 return 4
     return 4 if stats["stopped"] and stats["stopped"].startswith("recording failed") else 0
-
-
-def _wait_for_start(session, run: str, start: threading.Event, t0_box: list, timeout: float) -> bool:
-    """t0 from the launcher's start message, or (a late or restarted agent) from its queryable."""
-    give_up = time.monotonic() + timeout
-    while not start.wait(0.5):
-        for reply in session.get(keys.start(run), timeout=0.5):
-            if reply.ok is not None and not start.is_set():
-                try:
-                    t0_box.append(float(json.loads(reply.ok.payload.to_bytes())["t0"]))
-                    start.set()
-                except (ValueError, KeyError, TypeError):
-                    pass
-        if time.monotonic() > give_up:
-            return start.is_set()
-    return True
 
 
 def _resume_point(rundir: Path, i: int, segment: int, x0: np.ndarray, now: float, period: float,

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,58 @@ STOP_GRACE = 5.0  # seconds an agent has to exit after SIGTERM
 
 class LaunchError(RuntimeError):
     """The run could not start or finish (names the log to read)."""
+
+
+def start_payload(t0: float) -> bytes:
+    """The start message: t0 on the launcher's monotonic clock."""
+    return json.dumps({"t0": t0}).encode()
+
+
+def read_start(data: bytes) -> float | None:
+    """t0 from a start message (None for anything else)."""
+    try:
+        return float(json.loads(data)["t0"])
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+class StartSignal:
+    """The launcher's side of a run as its other processes see it: t0 (from the start message or,
+    for a late or restarted process, the launcher's queryable) and the launcher's liveliness (a
+    killed launcher: stop cleanly rather than run on unwatched)."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+        self.started = threading.Event()
+        self.launcher_gone = threading.Event()
+
+    def _on_start(self, sample) -> None:
+        t0 = read_start(sample.payload.to_bytes())
+        if t0 is not None and not self.started.is_set():
+            self.t0 = t0
+            self.started.set()
+
+    def _on_launcher(self, sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.launcher_gone.set()
+
+    def declare(self, session, run_id: str) -> list:
+        """The subscribers (undeclare them when done)."""
+        return [session.declare_subscriber(keys.start(run_id), self._on_start),
+                session.liveliness().declare_subscriber(keys.launcher_alive(run_id), self._on_launcher)]
+
+    def wait(self, session, run_id: str, timeout: float) -> bool:
+        """Until t0 is known (asking the launcher's queryable every half second), or ``timeout``."""
+        give_up = time.monotonic() + timeout
+        while not self.started.wait(0.5):
+            for reply in session.get(keys.start(run_id), timeout=0.5):
+                if reply.ok is not None:
+                    self._on_start(reply.ok)
+            if time.monotonic() > give_up:
+                return self.started.is_set()
+        return True
 
 
 def load_run_scenario(rundir: Path) -> Scenario:
@@ -54,6 +107,16 @@ class LaunchOptions:
     env: dict = field(default_factory=dict)
     clock_skew: dict = field(default_factory=dict)  # fault injection: {agent: seconds its clock runs ahead}
     restart: bool = False  # restart an agent that dies mid-run (it rejoins; the replay marks the gap)
+
+
+def _start_agent(rundir: Path, i: int, segment: int, seed_port: int, run_id: str,
+                 opts: LaunchOptions) -> subprocess.Popen:
+    from agents.recording import segment_name
+
+    return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
+                   "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
+                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
+                  rundir / segment_name(i, segment, "log"), opts.env)
 
 
 def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
@@ -80,18 +143,12 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
     info: dict = {"run_id": run_id, "agents": n, "local_agents": local, "exit_codes": {}, "died": {},
                   "interrupted": False}
     late: dict[int, int] = {}
-    t0_box: list[float] = []
+    start_signal = StartSignal()  # a joining launcher learns t0 like its agents do
 
     def on_telemetry(sample) -> None:
         try:
             doc = json.loads(sample.payload.to_bytes())
             late[int(doc["agent"])] = int(doc["late_ticks"])
-        except (ValueError, KeyError, TypeError):
-            pass
-
-    def on_start(sample) -> None:
-        try:
-            t0_box.append(float(json.loads(sample.payload.to_bytes())["t0"]))
         except (ValueError, KeyError, TypeError):
             pass
 
@@ -102,15 +159,8 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
         if not opts.join:  # the run's reference clock (t0 is on it); agents estimate their offsets from it
             subs.append(serve_clock(session, run_id, RunClock(t0=0.0)))
         try:
-            if opts.join:
-                subs.append(session.declare_subscriber(keys.start(run_id), on_start))
             def start_agent(i: int, segment: int = 0) -> subprocess.Popen:
-                from agents.recording import segment_name
-
-                return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
-                               "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
-                               "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
-                              rundir / segment_name(i, segment, "log"), opts.env)
+                return _start_agent(rundir, i, segment, seed_port, run_id, opts)
 
             for i in local:
                 procs[i] = start_agent(i)
@@ -121,16 +171,14 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
             info["barrier_seconds"] = _barrier(session, run_id, n, procs, recorder, rundir, opts, say)
             if opts.join:
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; waiting for t0 from the primary launcher")
-                give_up = time.monotonic() + opts.barrier_timeout
-                while not t0_box:
-                    if time.monotonic() > give_up:
-                        raise LaunchError(f"no t0 from the primary launcher within {opts.barrier_timeout} s")
-                    time.sleep(0.05)
-                t0 = t0_box[0]
+                subs.extend(start_signal.declare(session, run_id))
+                if not start_signal.wait(session, run_id, opts.barrier_timeout):
+                    raise LaunchError(f"no t0 from the primary launcher within {opts.barrier_timeout} s")
+                t0 = start_signal.t0
             else:
                 token = session.liveliness().declare_token(keys.launcher_alive(run_id))
                 t0 = time.monotonic() + START_MARGIN
-                payload = json.dumps({"t0": t0}).encode()
+                payload = start_payload(t0)
                 # late joiners and restarted agents ask for t0
                 subs.append(session.declare_queryable(keys.start(run_id), lambda q: q.reply(keys.start(run_id), payload)))
                 for _ in range(5):  # repeated: a subscriber that matched late still gets it

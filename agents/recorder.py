@@ -17,10 +17,9 @@ import argparse
 import json
 import queue
 import sys
-import threading
 from pathlib import Path
 
-from agents.launch import load_run_scenario
+from agents.launch import StartSignal, load_run_scenario
 from agents.recording import EVENTS_TOPIC, McapFile, wire_topic
 from agents import rerun_view
 from zennet import codec, keys
@@ -47,34 +46,17 @@ def main(argv=None) -> int:
     run, n = args.run_id, scenario.graph.n
     end = scenario.run.duration - 1.0 / scenario.run.rate_hz  # an agent gone after this has finished
     inbox: queue.SimpleQueue = queue.SimpleQueue()
-    clock_box: list[RunClock] = []
-    started = threading.Event()
+    signal = StartSignal()
     stats = {"wire_samples": 0, "telemetry": 0, "before_start": 0, "rejected": 0, "events": 0}
 
     def now() -> float | None:
-        return clock_box[0].now() if clock_box else None
-
-    def on_start(sample) -> None:
-        if not started.is_set():
-            try:
-                clock_box.append(RunClock(t0=float(json.loads(sample.payload.to_bytes())["t0"])))
-                started.set()
-            except (ValueError, KeyError, TypeError):
-                pass
+        return None if signal.t0 is None else RunClock(t0=signal.t0).now()
 
     def on_output(sample) -> None:
         inbox.put(("y", str(sample.key_expr), sample.payload.to_bytes(), now()))
 
     def on_telemetry(sample) -> None:
         inbox.put(("tele", str(sample.key_expr), sample.payload.to_bytes(), now()))
-
-    launcher_gone = threading.Event()
-
-    def on_launcher(sample) -> None:
-        import zenoh
-
-        if sample.kind == zenoh.SampleKind.DELETE:
-            launcher_gone.set()
 
     def on_alive(sample) -> None:
         import zenoh
@@ -93,14 +75,13 @@ def main(argv=None) -> int:
     net = scenario.network.session_config(args.port, args.seed_port)
     try:
         with open_session(net) as session:
-            subs = [session.declare_subscriber(keys.start(run), on_start),
+            subs = [*signal.declare(session, run),
                     session.declare_subscriber(keys.all_outputs(run), on_output),
                     session.declare_subscriber(keys.all_telemetry(run), on_telemetry),
-                    session.liveliness().declare_subscriber(keys.all_alive(run), on_alive, history=True),
-                    session.liveliness().declare_subscriber(keys.launcher_alive(run), on_launcher)]
+                    session.liveliness().declare_subscriber(keys.all_alive(run), on_alive, history=True)]
             token = session.liveliness().declare_token(keys.recorder_alive(run))
             try:
-                while not launcher_gone.is_set():  # a killed launcher would leave us running forever
+                while not signal.launcher_gone.is_set():  # a killed launcher would leave us running forever
                     try:
                         item = inbox.get(timeout=0.2)
                     except queue.Empty:

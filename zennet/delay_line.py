@@ -7,8 +7,9 @@ delay error |age - tau| can be measured. The design compensates the real network
 is only ever used once its scheduled time has come, never earlier than its target delay.
 
 Events, all counted in :attr:`DelayLine.counters`:
-- ``late``: a sample arrived after the time it was due (latency > target delay); until it came,
-  an older sample was used;
+- ``late``: a sample arrived after the time it was due: its latency exceeded the target delay, or
+  a read already needed it (a hold read at a delayed time at or after its sample time; a linear
+  read that found no later sample and held); until it came, an older sample was used;
 - ``lost``: dropped by the injected, seeded ``loss`` probability;
 - ``out_of_order``: a sequence number or sample time that does not increase (duplicates, rollbacks);
 - ``future``: a sample time more than ``MAX_FUTURE`` ahead of its receive time, rejected (a
@@ -69,6 +70,8 @@ class DelayLine:
         self._samples: deque[Sample] = deque()
         self._last_seq = -1
         self._last_recv: float | None = None
+        self._max_theta = -np.inf  # the latest delayed time read so far
+        self._held = False  # a linear read had to hold: the next sample to arrive was needed
 
     def push(self, sample: Sample, recv_time: float) -> bool:
         """Store an arrived sample (False when dropped: injected loss or out of order)."""
@@ -86,7 +89,9 @@ class DelayLine:
         self._last_seq = sample.seq
         self._last_recv = recv_time
         self.counters["received"] += 1
-        if recv_time - sample.t > self.delay(recv_time):
+        needed = sample.t <= self._max_theta + TIME_EPS or self._held
+        self._held = False
+        if needed or recv_time - sample.t > self.delay(recv_time):
             self.counters["late"] += 1
         self._times.append(sample.t)
         self._samples.append(sample)
@@ -106,6 +111,7 @@ class DelayLine:
             if self.stale_policy == "drop":
                 return Used(None, None, None, tau, True)
         theta = t - tau
+        self._max_theta = max(self._max_theta, theta)
         k = bisect.bisect_right(self._times, theta + TIME_EPS) - 1
         if k < 0:
             return Used(None, None, None, tau, stale)
@@ -120,6 +126,8 @@ class DelayLine:
             w = (theta - s.t) / (nxt.t - s.t)
             value = tuple(a + w * (b - a) for a, b in zip(s.y, nxt.y))
             return Used(value, s, tau, tau, stale)
+        if self.interpolate and theta > s.t + TIME_EPS:
+            self._held = True  # linear wanted the next sample, which has not come
         return Used(s.y, s, t - s.t, tau, stale)
 
     @property

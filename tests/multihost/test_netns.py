@@ -83,28 +83,22 @@ def _all_links(report_dir: Path) -> dict:
             for j, link in json.loads((report_dir / f"agent-{i}.json").read_text())["links"].items()}
 
 
-def _cross_host_links(report_dir: Path) -> dict:
-    """The link counters of the ring's two links that cross hosts, both ways."""
-    links = {}
-    for i, j in ((1, 2), (2, 1), (0, 4), (4, 0)):
-        links[(i, j)] = json.loads((report_dir / f"agent-{i}.json").read_text())["links"][str(j)]
-    return links
-
-
-def test_netem_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
+def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
     h = hosts
-    with delayed_link_b(h, 60) as (endpoint, how):  # 60 ms each way (symmetric: the clock estimate stays unbiased)
-        report = split_run(h, design, tmp_path, "mh60", b_endpoint=endpoint)
+    # 40 ms each way (symmetric: the clock estimate stays unbiased); host b's clients reach each other
+    # through the router, twice across the link: 80 ms, still well below tau = 140 ms
+    with delayed_link_b(h, 40) as (endpoint, how):
+        report = split_run(h, design, tmp_path, "mh40", b_endpoint=endpoint)
     latency = report["wire"]["latency_ms"]
-    assert latency["p50"] > 55  # the recorder (host a) sees b's samples 60 ms late ... (a's: ~0)
-    links = _cross_host_links(tmp_path / "a")
-    assert all(link["late"] == 0 for link in links.values())  # ... but 60 ms < tau = 140 ms
+    assert latency["p50"] > 35  # the recorder (host a) sees b's samples 40 ms late ... (a's: ~0)
+    links = _all_links(tmp_path / "a")
+    assert all(link["late"] == 0 for link in links.values())  # ... but 40 and 80 ms < tau = 140 ms
     assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6, report["checks"]
-    report_line(f"{how}, 60 ms < tau: late samples 0, delay error max {report['delay_error_ms']['max']:.1e} ms, "
+    report_line(f"{how}, 40 ms each way < tau: late samples 0, delay error max {report['delay_error_ms']['max']:.1e} ms, "
                 f"verified {report['verified']}")
 
 
-def test_netem_delay_above_tau_is_detected_as_late_samples(hosts, design, tmp_path):
+def test_a_delay_above_tau_is_detected_as_late_samples(hosts, design, tmp_path):
     h = hosts
     with delayed_link_b(h, 200) as (endpoint, how):
         report = split_run(h, design, tmp_path, "mh200", b_endpoint=endpoint)

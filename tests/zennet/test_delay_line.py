@@ -54,6 +54,21 @@ def test_late_samples_are_counted():
     assert line.counters["late"] == 10
 
 
+def test_a_sample_stored_after_the_read_that_needed_it_is_late():
+    """The receiver stamps a sample, then waits for the lock while the tick reads: its latency looks
+    in time, but the read at t - tau used an older sample. It counts as late."""
+    for interpolate in (False, True):
+        line = DelayLine(FixedDelay(0.02), interpolate=interpolate, stale_after=1.0)
+        for k in range(5):
+            line.push(sample(k), recv_time=k * PERIOD + 0.001)
+        got = line.value_at(5 * PERIOD + 0.02)  # needs sample 5 (hold) or sample 6 (linear)
+        assert got.age > 0.02 and line.counters["late"] == 0
+        line.push(sample(5), recv_time=5 * PERIOD + 0.019)  # stamped in time, stored too late
+        assert line.counters["late"] == 1
+        line.push(sample(6), recv_time=6 * PERIOD + 0.001)  # ahead of every read: in time
+        assert line.counters["late"] == 1
+
+
 def test_out_of_order_duplicates_and_loss():
     line = DelayLine(FixedDelay(0.05), stale_after=1.0, loss=0.2, seed=7)
     kept = sum(line.push(sample(k), k * PERIOD) for k in range(1000))
