@@ -17,7 +17,6 @@ Sinks (``--rerun``): ``save`` (a file, default), ``spawn`` (a local viewer, also
 from __future__ import annotations
 
 import os
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -204,10 +203,6 @@ def log_event(rec, t: float, text: str) -> None:
 
     rec.set_time(TIMELINE, duration=max(0.0, t))
     rec.log("events", rr.TextLog(text, level=rr.TextLogLevel.WARN))
-
-
-def new_run_id() -> str:
-    return str(uuid.uuid4())
 
 
 def entity_rows(path: str | Path) -> dict[str, int]:
