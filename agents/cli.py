@@ -186,10 +186,19 @@ def cmd_launch(args: argparse.Namespace) -> int:
     info = launch(scenario, rundir, doc, progress, overrides, opts)
     progress.clear()
     _write_text(rundir / "launch.json", json.dumps(info, indent=2) + "\n")
-    if args.join or (only is not None and len(only) < scenario.graph.n):
-        print(f"wrote {rundir} (agents {list(info['local_agents'])}; verify where all agent-*.mcap files are, "
-              "with zennet replay RUN --verify)")
-        return 0 if not info["died"] and not info["interrupted"] else 1
+    collected = info.get("collected")
+    if args.join or (collected is not None and collected["missing"]):
+        ok = not info["died"] and not info["interrupted"]
+        if args.join:
+            taken = info.get("collected_by_primary")
+            print(f"wrote {rundir} (agents {list(info['local_agents'])}; "
+                  + ("collected by the primary launcher, which verifies the run)" if taken else
+                     "NOT collected by the primary launcher: copy agent-*.* there, then zennet replay RUN --verify)"))
+            return 0 if ok else 1
+        print(f"wrote {rundir} (agents {list(info['local_agents'])}); the files of agents {collected['missing']} "
+              "did not arrive from their launchers" + "".join(f"; {k}: {v}" for k, v in collected["rejected"].items())
+              + ": copy them here, then zennet replay RUN --verify")
+        return 1
     report = {**verify(rundir), "launch": info}
     _write_text(rundir / "report.json", json.dumps(report, indent=2) + "\n")
     if not args.quiet:

@@ -10,6 +10,8 @@ Ctrl-C or SIGTERM stops every process cleanly; their files stay readable.
 
 Across machines (``--only-agents``): every launcher starts its own agents and waits for all N;
 the primary one (the one that runs the recorder) publishes t0, the others (``join``) wait for it.
+At the end the primary collects the other launchers' agent files into its run directory
+(:mod:`agents.collect`), so that the whole run verifies there.
 """
 
 from __future__ import annotations
@@ -152,7 +154,7 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
         except (ValueError, KeyError, TypeError):
             pass
 
-    recorder = None
+    recorder = server = None
     with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
         token = None
         subs = [session.declare_subscriber(keys.all_telemetry(run_id), on_telemetry)]
@@ -170,6 +172,9 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
                                   rundir / "recorder.log", opts.env)
             info["barrier_seconds"] = _barrier(session, run_id, n, procs, recorder, rundir, opts, say)
             if opts.join:
+                from agents.collect import FileServer
+
+                server = FileServer(session, run_id, rundir, local)
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; waiting for t0 from the primary launcher")
                 subs.extend(start_signal.declare(session, run_id))
                 if not start_signal.wait(session, run_id, opts.barrier_timeout):
@@ -187,6 +192,12 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; t0 in {START_MARGIN} s")
             info["t0_monotonic"] = t0
             _wait(procs, t0, scenario.run.duration, late, info, say, start_agent if opts.restart else None)
+            if server is not None:
+                info["collected_by_primary"] = _serve_until_collected(session, run_id, server, say)
+            elif len(local) < n:  # a split run: the joining launchers' agents' files, into this run directory
+                from agents.collect import collect
+
+                info["collected"] = collect(session, run_id, rundir, set(range(n)) - set(local), say)
         except SystemExit:
             info["interrupted"] = True
             say("interrupted: stopping every process (their files are kept)")
@@ -197,9 +208,28 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
                 info["recorder_exit_code"] = recorder.returncode
             for s in subs:
                 s.undeclare()
+            if server is not None:
+                server.close()
             if token is not None:
                 token.undeclare()
     return info
+
+
+def _serve_until_collected(session, run_id: str, server, say) -> bool:
+    """A joining launcher, its agents ended: serve their files until the primary launcher has taken
+    them and is gone (it ends after collecting), or ``SERVE_TIMEOUT_S``. True if they were taken."""
+    from agents.collect import SERVE_TIMEOUT_S
+
+    server.ready()
+    give_up = time.monotonic() + SERVE_TIMEOUT_S
+    while time.monotonic() < give_up:
+        primary_alive = any(r.ok is not None for r in
+                            session.liveliness().get(keys.launcher_alive(run_id), timeout=0.5))
+        if not primary_alive:
+            return server.served.is_set()
+        say("  serving this host's agent files until the primary launcher has collected them")
+        time.sleep(0.5)
+    return server.served.is_set()
 
 
 def _barrier(session, run_id: str, n: int, procs: dict, recorder, rundir: Path, opts: LaunchOptions, say) -> float:

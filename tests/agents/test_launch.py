@@ -45,7 +45,10 @@ def test_thesis_ring_converges_and_verifies(ring_run):
     for i in range(5):
         rec = read_run(run / f"agent-{i}.mcap")
         assert rec.metadata["kind"] == "live" and len(rec.t[i]) == 7 * 200 + 1
+        own = json.loads((run / f"agent-{i}.json").read_text())["memory"]["samples"]  # every 5 s, start and end
+        assert len(own) >= 3 and all(s[1] > 50 * 1024 for s in own)  # an agent's RSS is above 50 MiB
     assert report["checks"]["complete"] and report["losses"] == {}
+    assert json.loads((run / "recorder.json").read_text())["memory"]["samples"]
 
 
 def test_wire_log_holds_every_sample_as_sent(ring_run):
@@ -218,8 +221,7 @@ def test_chapter5_case_b_live_reaches_the_square_with_staggered_phases(tmp_path)
 
 def test_a_run_split_across_two_launchers_through_a_router_verifies(tmp_path, ring_design):
     """Two launchers as on two machines: a router, agents 0-1 with the primary (recorder, t0),
-    agents 2-4 with a joining launcher; the run directories are merged and verified."""
-    import shutil
+    agents 2-4 with a joining launcher; the primary collects the other's files and verifies the run."""
     import subprocess
     import sys
 
@@ -241,9 +243,12 @@ def test_a_run_split_across_two_launchers_through_a_router_verifies(tmp_path, ri
         router.wait(timeout=10)
     merged = tmp_path / "host-a"
     assert not (tmp_path / "host-b" / "wire.mcap").exists()  # one recorder per run
-    for i in (2, 3, 4):
-        for ext in ("mcap", "json"):
-            shutil.copy(tmp_path / "host-b" / f"agent-{i}.{ext}", merged)
-    assert main(["replay", str(merged), "--verify"]) == 0
+    assert "collected by the primary launcher" in out_b
+    for i in (2, 3, 4):  # the primary collected host b's files, byte for byte, and verified the whole run
+        for ext in ("mcap", "json", "log"):
+            assert (merged / f"agent-{i}.{ext}").read_bytes() == (tmp_path / "host-b" / f"agent-{i}.{ext}").read_bytes()
+    launch_a = json.loads((merged / "launch.json").read_text())
+    assert launch_a["collected"]["agents"] == [2, 3, 4] and launch_a["collected"]["rejected"] == {}
     report = json.loads((merged / "report.json").read_text())
     assert report["verified"] and report["wire"]["samples"] == 5 * (5 * 200 + 1)
+    assert main(["replay", str(merged), "--verify"]) == 0  # and again from the files alone

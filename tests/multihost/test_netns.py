@@ -2,7 +2,6 @@
 netem delays. Skipped (with the reason) where namespaces cannot be made."""
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -43,9 +42,7 @@ def hosts():
 
 
 def split_run(h, design: Path, workdir: Path, run_id: str, duration: float = 5.0, b_endpoint: str | None = None) -> dict:
-    """Agents 0-1 on host a (primary launcher), 2-4 on host b; merged and verified."""
-    from agents.cli import main
-
+    """Agents 0-1 on host a (primary launcher), 2-4 on host b; a collects b's files and verifies."""
     common = ["--design", str(design), "--run-id", run_id, "--duration", str(duration), "-q", "--rerun", "off"]
     a = subprocess.Popen(h.cmd(h.a, sys.executable, "-m", "agents.cli", "launch", str(CONFIG), "-o",
                                str(workdir / "a"), "--only-agents", "0,1", "--network", f"tcp/{h.router_a}:7447",
@@ -54,14 +51,17 @@ def split_run(h, design: Path, workdir: Path, run_id: str, duration: float = 5.0
                                str(workdir / "b"), "--only-agents", "2,3,4", "--join", "--network",
                                b_endpoint or f"tcp/{h.router_b}:7447", *common),
                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, err_b = b.communicate(timeout=180)
+    out_b, err_b = b.communicate(timeout=180)
     _, err_a = a.communicate(timeout=180)
-    assert a.returncode == 0 and b.returncode == 0, (err_a, err_b)
+    # b's agents ran; a collected b's files over the network (byte for byte) and verified the whole run
+    assert b.returncode == 0 and "collected by the primary launcher" in out_b, (err_a, err_b)
+    assert json.loads((workdir / "a" / "launch.json").read_text())["collected"]["agents"] == [2, 3, 4], err_a
     for i in (2, 3, 4):
         for ext in ("mcap", "json"):
-            shutil.copy(workdir / "b" / f"agent-{i}.{ext}", workdir / "a")
-    main(["replay", str(workdir / "a"), "--verify"])
-    return json.loads((workdir / "a" / "report.json").read_text())
+            assert (workdir / "a" / f"agent-{i}.{ext}").read_bytes() == (workdir / "b" / f"agent-{i}.{ext}").read_bytes()
+    report = json.loads((workdir / "a" / "report.json").read_text())
+    assert a.returncode == (0 if report["verified"] else 1), err_a
+    return report
 
 
 def test_ring_across_hosts_converges_and_verifies(hosts, design, tmp_path):
