@@ -15,7 +15,9 @@ neighbours resume using it as soon as its samples arrive. If the launcher's live
 finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
 target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
 stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
-delay ages) for the recorder's live Rerun view, which no control law reads.
+delay ages) for the recorder's live Rerun view, which no control law reads. Its report
+(RUN/agent-<i>.json) holds the counters per link, the CPU seconds and its own memory every 5 s
+(:mod:`agents.memory`: RSS and the live C heap, freed heap returned to the OS first).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.designs import load_design
+from agents.memory import MemoryMonitor
 from agents.recording import McapRecorder, segment_name
 from agents.simulate import link_delay_models
 from agents.launch import StartSignal, load_run_scenario
@@ -118,6 +121,7 @@ def main(argv=None) -> int:
     every = telemetry_every(rate)
     pos = list(scenario.agent.positions)
     cpu0 = None
+    memory = MemoryMonitor().start()  # own memory every 5 s, freed C heap returned (the soak's evidence)
     with open_session(net) as session:
         start_subs = signal.declare(session, run)
         subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
@@ -221,7 +225,8 @@ def main(argv=None) -> int:
             if token is not None:
                 token.undeclare()
             stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
-            report = {"id": i, **stats, "drops": dict(receiver.drops),
+            memory.stop()
+            report = {"id": i, **stats, "memory": memory.summary(), "drops": dict(receiver.drops),
                       "links": {str(j): {**lines[j].counters, "missing": missing[j]} for j in neighbours}}
             try:
                 (rundir / segment_name(i, args.segment, "json")).write_text(json.dumps(report))

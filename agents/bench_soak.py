@@ -3,14 +3,18 @@
 10 agents at 100 Hz for 10 minutes (``--quick``: 5 agents, 2 minutes); every 30 s one agent,
 chosen at random (seeded), is SIGKILLed and the launcher restarts it (``restart`` option: it
 rejoins and the replay marks the gap). Every 5 s the resident memory of every process of the run
-is sampled from /proc. Reported: the memory slope per process (least squares after the first
-minute of each process's life, KiB per minute; flat means no leak), whether every agent was still ticking at the end (no
-deadlock: each agent's last segment reaches the last tick), and the verification of the run
-directory (every check but completeness, which the kills break on purpose).
+is sampled from /proc, and every process that ends normally reports its own samples (every 5 s:
+RSS and the C heap in use, see :mod:`agents.memory`). Reported: per process the slope of its RSS
+and of its live C heap (least squares after the first minute of each process's life, KiB per
+minute), whether every agent was still ticking at the end (no deadlock: each agent's last segment
+reaches the last tick), and the verification of the run directory (every check but completeness,
+which the kills break on purpose). A flat live heap under a growing RSS is retention by the
+allocator, not a leak; both are printed so that the reader can tell.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -44,19 +48,23 @@ def _run_pids(rundir: Path) -> dict[str, int]:
     return out
 
 
-def _rss_kib(pid: int) -> float | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return float(line.split()[1])
-    except OSError:
-        return None
-    return None
+def _own_samples(rundir: Path) -> dict[str, list[list]]:
+    """The memory samples the run's processes wrote themselves: {agent-<i>.<segment> | recorder: samples}."""
+    out = {}
+    for path in sorted(rundir.glob("agent-*.json")) + [rundir / "recorder.json"]:
+        try:
+            mem = json.loads(path.read_text()).get("memory") or {}
+        except (OSError, ValueError):
+            continue
+        if mem.get("samples"):
+            out[path.stem] = mem["samples"]
+    return out
 
 
 def bench_soak(quick: bool, say, seed: int = 7) -> dict:
     from agents.bench import _machine
     from agents.launch import LaunchOptions, launch
+    from agents.memory import rss_kib, slope_per_minute
     from agents.scenario import apply_overrides, load
     from agents.simulate import design_on_the_fly
     from agents.verify import verify
@@ -84,7 +92,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
                 start = start or time.monotonic()
                 now = time.monotonic() - start
                 for role, pid in pids.items():
-                    rss = _rss_kib(pid)
+                    rss = rss_kib(pid)
                     if rss is not None:
                         samples.setdefault(f"{role}@{pid}", []).append((now, rss))
                 next_kill = next_kill or every
@@ -108,17 +116,21 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         from agents.recording import read_agent
 
         last_ticks = {i: int(read_agent(rundir, i)[0].tick[i][-1]) for i in range(n)}
-    slopes = {}
-    for key, pts in samples.items():  # each process from its own second minute on (warm-up excluded)
-        arr = np.array([p for p in pts if p[0] >= pts[0][0] + 60.0])
-        if len(arr) >= 4:
-            slopes[key] = float(np.polyfit(arr[:, 0] / 60.0, arr[:, 1], 1)[0])  # KiB per minute
+        own = _own_samples(rundir)
+    # each process from its own second minute on (warm-up excluded), KiB per minute
+    slopes = {k: v for k, pts in samples.items() if (v := slope_per_minute(pts)) is not None}
+    own_slopes = {k: {"rss": slope_per_minute([(s[0], s[1]) for s in pts]),
+                      "heap": slope_per_minute([(s[0], s[2]) for s in pts]),
+                      # what returning the freed heap gave back, per minute of the process's life
+                      "released": sum(s[4] for s in pts) / max(pts[-1][0] / 60.0, 1e-9)} for k, pts in own.items()}
+    own_slopes = {k: v for k, v in own_slopes.items() if v["rss"] is not None}
     rss_end = {k: v[-1][1] for k, v in samples.items()}
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
         "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall,
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
+        "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
         "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
@@ -130,4 +142,11 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         say(f"memory slope per process after the first minute: agents median {np.median(agent_slopes):+.1f}, max |.| "
             f"{max(abs(v) for v in agent_slopes):.1f} KiB/min; recorder "
             + ", ".join(f"{v:+.1f}" for k, v in slopes.items() if k.startswith("recorder")) + " KiB/min")
+    for kind, name in (("rss", "RSS"), ("heap", "live C heap"), ("released", "returned by malloc_trim")):
+        vals = {k: v[kind] for k, v in own_slopes.items() if v[kind] is not None}
+        agents_ = [v for k, v in vals.items() if k.startswith("agent-")]
+        if agents_:
+            say(f"{name}, the processes' own samples (after trimming the freed heap): agents median "
+                f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} KiB/min; recorder "
+                f"{vals.get('recorder', float('nan')):+.1f} KiB/min")
     return result

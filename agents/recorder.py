@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from agents.launch import StartSignal, load_run_scenario
+from agents.memory import MemoryMonitor
 from agents.recording import EVENTS_TOPIC, McapFile, wire_topic
 from agents import rerun_view
 from zennet import codec, keys
@@ -73,6 +74,7 @@ def main(argv=None) -> int:
     if rec is not None:
         rerun_view.log_design(rec, design_doc)
     net = scenario.network.session_config(args.port, args.seed_port)
+    memory = MemoryMonitor().start()
     try:
         with open_session(net) as session:
             subs = [*signal.declare(session, run),
@@ -102,9 +104,10 @@ def main(argv=None) -> int:
                 for s in subs:
                     s.undeclare()
     finally:
+        memory.stop()
         try:
             wire.close()
-            (rundir / "recorder.json").write_text(json.dumps(stats) + "\n")
+            (rundir / "recorder.json").write_text(json.dumps({**stats, "memory": memory.summary()}) + "\n")
         except OSError as exc:
             print(f"recorder: cannot finish its files ({exc.strerror or exc})", file=sys.stderr)
         if rec is not None:

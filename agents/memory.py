@@ -1,0 +1,137 @@
+"""A process's own memory, sampled from inside it: what the soak needs to tell a leak from retention.
+
+Three numbers per sample:
+- ``rss_kib``: the resident set (/proc/self/status VmRSS), what the operating system charges;
+- ``heap_kib``: the C heap in use (glibc ``mallinfo2``: allocated bytes in every arena plus the
+  mmapped chunks). Zenoh's Rust core and numpy allocate here. None where the C library is not
+  glibc >= 2.33;
+- ``py_blocks``: Python's allocated object blocks (``sys.getallocatedblocks``).
+
+A live heap that stays flat while the RSS grows is memory the allocator keeps after it was freed
+(glibc gives every thread its own arena, and Zenoh's connection threads come and go with the
+peers), not a leak. With ``trim`` each sample first hands the free pages back (``malloc_trim(0)``,
+about 0.2 ms off the tick thread), so that the RSS follows the live heap more closely.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import sys
+import threading
+import time
+from functools import lru_cache
+
+
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in
+                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks",
+                 "keepcost")]
+
+
+@lru_cache(maxsize=1)
+def _glibc():
+    """glibc with ``mallinfo2`` and ``malloc_trim``, or None (musl, macOS, glibc < 2.33)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallinfo2.restype = _MallInfo2
+        libc.malloc_trim.argtypes = [ctypes.c_size_t]
+        return libc
+    except (OSError, AttributeError):
+        return None
+
+
+def rss_kib(pid: int | str = "self") -> float | None:
+    """Resident set size of a process in KiB (None if it is gone or /proc is absent)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return float(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def heap_kib() -> float | None:
+    """The C heap in use, KiB: allocated bytes of every arena plus mmapped chunks (glibc only)."""
+    libc = _glibc()
+    if libc is None:
+        return None
+    info = libc.mallinfo2()
+    return (info.uordblks + info.hblkhd) / 1024.0
+
+
+def trim() -> bool:
+    """Return the C heap's free pages to the operating system (glibc ``malloc_trim(0)``)."""
+    libc = _glibc()
+    if libc is None:
+        return False
+    libc.malloc_trim(0)
+    return True
+
+
+class MemoryMonitor:
+    """Samples this process's memory every ``period`` seconds on a daemon thread.
+
+    ``start()``/``stop()`` or a ``with`` block; :meth:`summary` is what goes into the process's report:
+    ``{"period_s", "trim", "samples": [[seconds since start, rss_kib, heap_kib, py_blocks,
+    released_kib], ...]}`` (released: what the trim just before that sample gave back).
+    """
+
+    def __init__(self, period: float = 5.0, trim: bool = True) -> None:
+        self.period, self.trim = float(period), bool(trim) and _glibc() is not None
+        self.samples: list[list] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="memory-monitor", daemon=True)
+        self._t0 = time.monotonic()
+
+    def sample(self) -> list:
+        before = rss_kib()
+        if self.trim:
+            trim()
+        rss = rss_kib()
+        released = before - rss if self.trim and before is not None and rss is not None else 0.0
+        s = [round(time.monotonic() - self._t0, 3), rss, heap_kib(), sys.getallocatedblocks(), released]
+        self.samples.append(s)
+        return s
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            self.sample()
+
+    def start(self) -> "MemoryMonitor":
+        self.sample()
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if not self._stop.is_set():
+            self._stop.set()
+            self._thread.join(timeout=1.0)
+            self.sample()
+
+    def __enter__(self) -> "MemoryMonitor":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def summary(self) -> dict:
+        return {"period_s": self.period, "trim": self.trim, "samples": list(self.samples)}
+
+
+def slope_per_minute(points: list[tuple[float, float]], skip_s: float = 60.0) -> float | None:
+    """Least-squares slope of (seconds, value) in value per minute, after the first ``skip_s``
+    seconds (the warm-up: imports, the first connections); None with fewer than 4 points."""
+    import numpy as np
+
+    pts = [(t, v) for t, v in points if v is not None]
+    if not pts:
+        return None
+    arr = np.array([p for p in pts if p[0] >= pts[0][0] + skip_s], dtype=float)
+    if len(arr) < 4:
+        return None
+    return float(np.polyfit(arr[:, 0] / 60.0, arr[:, 1], 1)[0])

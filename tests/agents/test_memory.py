@@ -1,0 +1,62 @@
+"""agents.memory: a process's own RSS and live C heap, and returning freed heap to the OS."""
+
+import ctypes
+import time
+
+import numpy as np
+import pytest
+
+from agents import memory
+
+glibc = pytest.mark.skipif(memory._glibc() is None, reason="needs glibc >= 2.33 (mallinfo2, malloc_trim)")
+
+
+@glibc
+def test_a_known_allocation_shows_in_the_rss_and_in_the_live_heap_and_leaves_the_heap():
+    rss0, heap0 = memory.rss_kib(), memory.heap_kib()
+    block = np.ones(64 * 2**20 // 8)  # 64 MiB, touched: numpy takes it from malloc (an mmapped chunk)
+    rss1, heap1 = memory.rss_kib(), memory.heap_kib()
+    assert 60 * 1024 <= rss1 - rss0 <= 72 * 1024
+    assert 64 * 1024 <= heap1 - heap0 <= 64 * 1024 + 256
+    del block
+    assert memory.heap_kib() - heap0 < 1024
+
+
+@glibc
+def test_trim_returns_the_free_pages_that_fragmentation_keeps():
+    libc = memory._glibc()
+    libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    blocks = []
+    for _ in range(20000):  # 80 MiB in 4 KiB blocks, touched
+        p = libc.malloc(4096)
+        ctypes.memset(p, 1, 4096)
+        blocks.append(p)
+    for k, p in enumerate(blocks):  # free 9 of 10: the survivors pin the heap, free() cannot shrink it
+        if k % 10:
+            libc.free(p)
+    before = memory.rss_kib()
+    assert memory.trim()
+    after = memory.rss_kib()
+    for p in blocks[::10]:
+        libc.free(p)
+    assert before - after >= 40 * 1024  # most of the 72 MiB freed inside the heap went back to the OS
+
+
+def test_slope_per_minute_skips_the_warm_up_and_fits_a_line():
+    pts = [(t, 100.0 + (500.0 if t < 60 else 2.0 * t)) for t in range(0, 300, 5)]  # 120 KiB/min after 60 s
+    assert memory.slope_per_minute(pts) == pytest.approx(120.0)
+    assert memory.slope_per_minute(pts[:14]) is None  # under 4 points after the first minute
+    assert memory.slope_per_minute([(0.0, None), (70.0, None)]) is None
+
+
+def test_monitor_samples_on_its_own_thread_until_stopped():
+    with memory.MemoryMonitor(period=0.05) as mon:
+        time.sleep(0.4)
+    n = len(mon.samples)
+    time.sleep(0.2)
+    assert len(mon.samples) == n >= 5  # stopped: no sample after the block
+    summary = mon.summary()
+    assert summary["period_s"] == 0.05 and summary["samples"] == mon.samples
+    ts = [s[0] for s in summary["samples"]]
+    assert ts == sorted(ts) and all(s[1] > 0 and s[3] > 0 and s[4] >= -64 for s in summary["samples"])
