@@ -121,8 +121,10 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
     slopes = {k: v for k, pts in samples.items() if (v := slope_per_minute(pts)) is not None}
     own_slopes = {k: {"rss": slope_per_minute([(s[0], s[1]) for s in pts]),
                       "heap": slope_per_minute([(s[0], s[2]) for s in pts]),
-                      # what returning the freed heap gave back, per minute of the process's life
-                      "released": sum(s[4] for s in pts) / max(pts[-1][0] / 60.0, 1e-9)} for k, pts in own.items()}
+                      "py_blocks": slope_per_minute([(s[0], s[3]) for s in pts]),  # Python objects per minute
+                      # what each trim handed back (freed since the last one: churn, re-touched later)
+                      "released_per_trim": float(np.mean([s[4] for s in pts[1:]])) if len(pts) > 1 else None}
+                  for k, pts in own.items()}
     own_slopes = {k: v for k, v in own_slopes.items() if v["rss"] is not None}
     rss_end = {k: v[-1][1] for k, v in samples.items()}
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
@@ -131,6 +133,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall,
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
+        "own_memory_samples": own,  # [s, rss KiB, heap KiB, Python blocks, KiB returned by the trim] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
         "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
@@ -142,11 +145,13 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         say(f"memory slope per process after the first minute: agents median {np.median(agent_slopes):+.1f}, max |.| "
             f"{max(abs(v) for v in agent_slopes):.1f} KiB/min; recorder "
             + ", ".join(f"{v:+.1f}" for k, v in slopes.items() if k.startswith("recorder")) + " KiB/min")
-    for kind, name in (("rss", "RSS"), ("heap", "live C heap"), ("released", "returned by malloc_trim")):
+    for kind, name, unit in (("rss", "RSS", "KiB/min"), ("heap", "live C heap", "KiB/min"),
+                             ("py_blocks", "Python objects", "blocks/min"),
+                             ("released_per_trim", "returned by each trim", "KiB")):
         vals = {k: v[kind] for k, v in own_slopes.items() if v[kind] is not None}
         agents_ = [v for k, v in vals.items() if k.startswith("agent-")]
         if agents_:
-            say(f"{name}, the processes' own samples (after trimming the freed heap): agents median "
-                f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} KiB/min; recorder "
-                f"{vals.get('recorder', float('nan')):+.1f} KiB/min")
+            say(f"{name}, from the processes' own samples (every 5 s, freed heap trimmed first): agents median "
+                f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} {unit}; recorder "
+                f"{vals.get('recorder', float('nan')):+.1f} {unit}")
     return result
