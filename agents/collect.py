@@ -73,7 +73,7 @@ class FileServer:
 def collect(session, run_id: str, rundir: Path, expected: set[int], say) -> dict:
     """Ask the joining launchers for the files of the ``expected`` agents and write them into
     ``rundir``. Returns ``{"agents": collected, "missing": ids, "files": names written, "rejected": {name: why}}``;
-    an agent counts as collected when every file a ready manifest lists for it is written."""
+    an agent counts as collected when a ready manifest lists files for it and every one is written."""
     got: set[int] = set()
     written, rejected = set(), {}  # rejected: name -> why (dropped again if a later answer is good)
     start = time.monotonic()
@@ -116,7 +116,7 @@ def collect(session, run_id: str, rundir: Path, expected: set[int], say) -> dict
                     rejected.pop(where, None)
             for i in m.get("agents", []):  # collected: every file the manifest lists for it is written
                 names = [n for n in m.get("files", {}) if (g := FILE_NAME.fullmatch(str(n))) and int(g.group(1)) == i]
-                if i in expected and all(n in written for n in names):
+                if i in expected and names and all(n in written for n in names):
                     got.add(i)
         missing = sorted(expected - got)
         now = time.monotonic()

@@ -54,7 +54,7 @@ def test_hostile_names_and_corrupt_files_are_rejected_and_nothing_lands_outside(
         files = {"../escape.mcap": b"x", "agent-0.mcap": b"mine", "agent-2.mcap": good, "agent-3.mcap": b"cut"}
         digests = {n: hashlib.sha256(v).hexdigest() for n, v in files.items()}
         digests["agent-3.mcap"] = hashlib.sha256(b"the whole file").hexdigest()
-        manifest = {"agents": [2, 3], "ready": True, "files": digests}
+        manifest = {"agents": [2, 3, 4], "ready": True, "files": digests}  # agent 4: listed, no file
         query.reply("zennet/r2/files/evil/manifest", json.dumps(manifest).encode())
         for n, v in files.items():
             if "/" not in n:
@@ -63,10 +63,10 @@ def test_hostile_names_and_corrupt_files_are_rejected_and_nothing_lands_outside(
     q = b.declare_queryable("zennet/r2/files/evil/**", on_query)
     (tmp_path / "a" / "agent-0.mcap").write_bytes(b"the primary's own")
     try:
-        got = collect.collect(a, "r2", tmp_path / "a", {2, 3}, lambda _m: None)
+        got = collect.collect(a, "r2", tmp_path / "a", {2, 3, 4}, lambda _m: None)
     finally:
         q.undeclare()
-    assert got["agents"] == [2] and got["missing"] == [3]  # agent 3's one file arrived corrupt
+    assert got["agents"] == [2] and got["missing"] == [3, 4]  # agent 3's one file arrived corrupt, 4 had none
     assert (tmp_path / "a" / "agent-2.mcap").read_bytes() == good
     assert (tmp_path / "a" / "agent-0.mcap").read_bytes() == b"the primary's own"  # not overwritten
     assert not (tmp_path / "escape.mcap").exists() and not (tmp_path / "a" / "agent-3.mcap").exists()
