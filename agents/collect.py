@@ -75,7 +75,7 @@ def collect(session, run_id: str, rundir: Path, expected: set[int], say) -> dict
     ``rundir``. Returns ``{"agents": collected, "missing": ids, "files": names written, "rejected": {name: why}}``;
     an agent counts as collected when a ready manifest lists files for it and every one is written."""
     got: set[int] = set()
-    written, rejected = set(), {}  # rejected: name -> why (dropped again if a later answer is good)
+    written, rejected = {}, {}  # written: name -> SHA-256; rejected: name -> why (dropped if a later answer is good)
     start = time.monotonic()
     last_answer = start
     while True:
@@ -106,13 +106,15 @@ def collect(session, run_id: str, rundir: Path, expected: set[int], say) -> dict
                 where = f"{launcher}/{name}"
                 if not match or int(match.group(1)) not in expected:
                     rejected[where] = "not a file of an agent run elsewhere"
+                elif written.get(name) == digest:
+                    continue  # already written by an earlier round (another joiner was not ready)
                 elif blob is None or hashlib.sha256(blob).hexdigest() != digest:
                     rejected[where] = "arrived incomplete (SHA-256 differs)"
                 else:
                     tmp = rundir / f".{name}.part"
                     tmp.write_bytes(blob)
                     tmp.replace(rundir / name)
-                    written.add(name)
+                    written[name] = digest
                     rejected.pop(where, None)
             for i in m.get("agents", []):  # collected: every file the manifest lists for it is written
                 names = [n for n in m.get("files", {}) if (g := FILE_NAME.fullmatch(str(n))) and int(g.group(1)) == i]
