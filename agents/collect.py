@@ -28,10 +28,6 @@ COLLECT_TIMEOUT_S = 60.0  # joiners answered but were not ready (their agents st
 SERVE_TIMEOUT_S = 120.0  # a joining launcher waits this long for the primary to collect
 
 
-def _files_key(run_id: str, launcher: str, name: str = "**") -> str:
-    return f"{keys.PREFIX}/{run_id}/files/{launcher}/{name}"
-
-
 def agent_files(rundir: Path, agents: list[int]) -> list[Path]:
     """Every file of these agents in the run directory (all segments)."""
     return sorted(p for i in agents for p in rundir.glob(f"agent-{i}.*") if FILE_NAME.fullmatch(p.name))
@@ -45,7 +41,7 @@ class FileServer:
         self.launcher = f"agents-{'-'.join(map(str, self.agents))}"
         self._ready = threading.Event()
         self.served = threading.Event()  # answered once with the files
-        self._queryable = session.declare_queryable(_files_key(run_id, self.launcher), self._on_query)
+        self._queryable = session.declare_queryable(keys.run_files(run_id, self.launcher), self._on_query)
 
     def ready(self) -> None:
         self._ready.set()
@@ -60,9 +56,9 @@ class FileServer:
             except OSError:
                 continue
             manifest["files"][p.name] = hashlib.sha256(data[p.name]).hexdigest()
-        query.reply(_files_key(self.run_id, self.launcher, "manifest"), json.dumps(manifest).encode())
+        query.reply(keys.run_files(self.run_id, self.launcher, "manifest"), json.dumps(manifest).encode())
         for name, blob in data.items():
-            query.reply(_files_key(self.run_id, self.launcher, name), blob)
+            query.reply(keys.run_files(self.run_id, self.launcher, name), blob)
         if self._ready.is_set():
             self.served.set()
 
@@ -80,7 +76,7 @@ def collect(session, run_id: str, rundir: Path, expected: set[int], say) -> dict
     last_answer = start
     while True:
         manifests, blobs = {}, {}
-        for reply in session.get(_files_key(run_id, "*"), timeout=10.0):
+        for reply in session.get(keys.run_files(run_id, "*"), timeout=10.0):
             if reply.ok is None:
                 continue
             _, _, rest = str(reply.ok.key_expr).partition(f"/{run_id}/files/")

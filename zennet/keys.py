@@ -60,3 +60,9 @@ def recorder_alive(run_id: str) -> str:
 def launcher_alive(run_id: str) -> str:
     """Liveliness token of the launcher that published t0: agents stop when it disappears."""
     return f"{PREFIX}/{_check(run_id)}/launcher"
+
+
+def run_files(run_id: str, launcher: str, name: str = "**") -> str:
+    """A launcher's served run files (``name`` = a file name or ``manifest``; ``launcher="*"``:
+    every launcher's), collected by the primary launcher at the end of a split run."""
+    return f"{PREFIX}/{_check(run_id)}/files/{launcher}/{name}"
