@@ -31,6 +31,8 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from agents.mcap_index import pack_chunk_indexes
+
 LAYOUT_VERSION = 1
 PROFILE = "zennet"
 CHUNK_SIZE = 64 * 1024
@@ -98,6 +100,7 @@ class McapFile:
         self.path = Path(path)
         self._stream = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self.chunk_index = pack_chunk_indexes(self._writer)  # ~80 bytes per chunk, not ~0.5 KiB
         self._writer.start(profile=PROFILE, library=f"zennet layout {LAYOUT_VERSION}")
         self.agents = list(agents)
         self._writer.add_metadata("zennet.run", {
