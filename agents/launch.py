@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from agents import rerun_view
 from agents.scenario import Scenario
 from zennet import keys
 from zennet.clock import RunClock, serve_clock
@@ -169,7 +170,7 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
             if opts.recorder and not opts.join:
                 recorder = _spawn(["agents.recorder", "--rundir", str(rundir), "--port", str(free_port()),
                                    "--seed-port", str(seed_port), "--run-id", run_id, "--rerun", opts.rerun],
-                                  rundir / "recorder.log", opts.env)
+                                  rundir / "recorder.log", {**rerun_view.sdk_env(), **opts.env})
             info["barrier_seconds"] = _barrier(session, run_id, n, procs, recorder, rundir, opts, say)
             if opts.join:
                 from agents.collect import FileServer

@@ -71,8 +71,10 @@ def main(argv=None) -> int:
     wire = McapFile(rundir / "wire.mcap", "wire", run, range(n), topics, scenario.source, design_doc,
                     clock="recorder's run clock: seconds since t0 on CLOCK_MONOTONIC")
     rec = rerun_view.open_stream(mode, rundir / "run.rrd", run, footer=False)
+    view = None
     if rec is not None:
         rerun_view.log_design(rec, design_doc)
+        view = rerun_view.LiveColumns(rec)
     net = scenario.network.session_config(args.port, args.seed_port)
     memory = MemoryMonitor().start()
     try:
@@ -87,8 +89,10 @@ def main(argv=None) -> int:
                     try:
                         item = inbox.get(timeout=0.2)
                     except queue.Empty:
+                        if view is not None:
+                            view.flush_if_due()
                         continue
-                    _handle(item, run, wire, rec, end, stats)
+                    _handle(item, run, wire, rec, view, end, stats)
             except SystemExit:
                 pass
             except OSError as exc:  # a full disk: stop recording; the agents' own files go on
@@ -97,7 +101,7 @@ def main(argv=None) -> int:
             finally:
                 while "error" not in stats:  # what already arrived is written too
                     try:
-                        _handle(inbox.get_nowait(), run, wire, rec, end, stats)
+                        _handle(inbox.get_nowait(), run, wire, rec, view, end, stats)
                     except (queue.Empty, OSError):
                         break
                 token.undeclare()
@@ -111,12 +115,15 @@ def main(argv=None) -> int:
         except OSError as exc:
             print(f"recorder: cannot finish its files ({exc.strerror or exc})", file=sys.stderr)
         if rec is not None:
-            rec.flush()
-            rec.disconnect()
+            try:
+                view.flush()
+            finally:
+                rec.flush()
+                rec.disconnect()
     return 1 if "error" in stats else 0
 
 
-def _handle(item, run: str, wire: McapFile, rec, end: float, stats: dict) -> None:
+def _handle(item, run: str, wire: McapFile, rec, view, end: float, stats: dict) -> None:
     kind, key, data, received = item
     if kind == "event":
         agent = int(key.rsplit("/", 1)[-1])
@@ -147,8 +154,8 @@ def _handle(item, run: str, wire: McapFile, rec, end: float, stats: dict) -> Non
     try:  # telemetry: for the view only
         doc = json.loads(data)
         stats["telemetry"] += 1
-        if rec is not None:
-            rerun_view.log_tick(rec, int(doc["agent"]), float(doc["t"]), doc["p"], doc["u"], doc["ages"])
+        if view is not None:
+            view.add(int(doc["agent"]), float(doc["t"]), doc["p"], doc["u"], doc["ages"])
     except (ValueError, KeyError, TypeError):
         stats["rejected"] += 1
 

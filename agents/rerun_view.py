@@ -9,7 +9,8 @@ Entities (timeline ``sim_time``, a duration in seconds on the run clock, shared 
 - ``design`` (static text): method, the certified delay bounds and the exact margin.
 
 Everything is logged on a grid of about ``VIEW_HZ`` per second (decimated), so that a live view
-does not take the control loop's time; replays send whole columns (``send_columns``).
+does not take the control loop's time; replays send whole columns (``send_columns``), and so does
+the live view, once a second (:class:`LiveColumns`).
 Sinks (``--rerun``): ``save`` (a file, default), ``spawn`` (a local viewer, also saved),
 ``connect=URL`` (a running viewer, also saved), ``off``.
 """
@@ -17,12 +18,14 @@ Sinks (``--rerun``): ``save`` (a file, default), ``spawn`` (a local viewer, also
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 VIEW_HZ = 50.0
+LIVE_FLUSH_S = 1.0  # the live view's rows go out as columns this often (s)
 TRAIL_SECONDS = 3.0
 TIMELINE = "sim_time"
 APP_ID = "zennet"
@@ -64,6 +67,15 @@ def input_entity(i: int, k: int) -> str:
 
 def age_entity(i: int, j: int) -> str:
     return f"plots/delay_age/{i}/{j}"
+
+
+def sdk_env() -> dict[str, str]:
+    """Environment for a process that streams to Rerun for a whole run (the recorder). The Rerun
+    bindings bring their own allocator (mimalloc), which keeps freed pages for later by default:
+    measured in a recorder-like loop (10 agents at 50 Hz, 8 min), +181 KiB/min row by row and
+    +51 KiB/min with columns, against -13 and +0 KiB/min with ``MIMALLOC_PURGE_DELAY=0`` (freed
+    pages go back to the system at once). A value the user set is kept."""
+    return {"MIMALLOC_PURGE_DELAY": os.environ.get("MIMALLOC_PURGE_DELAY", "0")}
 
 
 def open_stream(mode: RerunMode, path: Path, run_id: str, footer: bool = True):
@@ -185,16 +197,53 @@ def send_record(rec, record, positions: tuple[int, ...], hz: float = VIEW_HZ) ->
     return rows
 
 
-def log_tick(rec, agent: int, t: float, position, u, ages: dict) -> None:
-    """One decimated row of one agent (live view): position, inputs, delay ages (ms)."""
-    import rerun as rr
+class LiveColumns:
+    """The live view's decimated rows (position, inputs, delay ages in ms), buffered per entity and
+    sent as columns every ``period`` seconds of wall time: one chunk per entity per flush instead of
+    one ``log`` call per row. Measured in a recorder-like loop (10 agents at 50 Hz, 8 min): the
+    row-by-row stream grew the process by +14..+68 KiB/min and wrote 124 MB; columns every second,
+    +7 KiB/min and 35 MB. A live viewer lags by at most ``period``."""
 
-    rec.set_time(TIMELINE, duration=t)
-    rec.log(agent_entity(agent), rr.Points2D(plane(np.asarray(position, float)[None, :])))
-    for k, v in enumerate(u):
-        rec.log(input_entity(agent, k), rr.Scalars(float(v)))
-    for j, age in sorted(ages.items(), key=lambda kv: int(kv[0])):
-        rec.log(age_entity(agent, int(j)), rr.Scalars(1e3 * float(age)))
+    def __init__(self, rec, period: float = LIVE_FLUSH_S) -> None:
+        self.rec, self.period = rec, period
+        self._rows: dict[str, tuple[str, list[float], list]] = {}  # entity -> (kind, times, values)
+        self._last = time.monotonic()
+
+    def _add(self, entity: str, kind: str, t: float, value) -> None:
+        row = self._rows.setdefault(entity, (kind, [], []))
+        row[1].append(t)
+        row[2].append(value)
+
+    def add(self, agent: int, t: float, position, u, ages: dict) -> None:
+        """One decimated row of one agent; sent at the next flush that is due. A malformed row
+        raises ValueError/TypeError before anything of it is buffered."""
+        p = np.asarray(position, float)
+        if p.ndim != 1 or p.size == 0:
+            raise ValueError(f"position {position!r}: expected a list of 1 or more coordinates")
+        point = plane(p[None, :])[0]
+        rows = [(agent_entity(agent), "point", point)]
+        rows += [(input_entity(agent, k), "scalar", float(v)) for k, v in enumerate(u)]
+        rows += [(age_entity(agent, int(j)), "scalar", 1e3 * float(age)) for j, age in ages.items()]
+        for entity, kind, value in rows:
+            self._add(entity, kind, float(t), value)
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        if time.monotonic() - self._last >= self.period:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send every buffered row now."""
+        import rerun as rr
+
+        self._last = time.monotonic()
+        for entity, (kind, times, values) in sorted(self._rows.items()):
+            index = [rr.TimeColumn(TIMELINE, duration=np.asarray(times))]
+            if kind == "point":
+                self.rec.send_columns(entity, indexes=index, columns=rr.Points2D.columns(positions=np.asarray(values)))
+            else:
+                self.rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values)))
+        self._rows.clear()
 
 
 def log_event(rec, t: float, text: str) -> None:

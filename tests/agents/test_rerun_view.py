@@ -55,3 +55,33 @@ def test_columns_read_back_with_their_rows(tmp_path):
                                                                       for k in range(2)}
                          | {f"/plots/delay_age/{i}/{(i + 1) % 3}" for i in range(3)})  # own samples are not ages
     assert rv.static_entities(path) == {"/design"}
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # as the recorder writes it
+def test_live_columns_send_every_row_once_and_reject_a_malformed_one(tmp_path):
+    path = tmp_path / "live.rrd"
+    rec = rv.open_stream(rv.RerunMode("save"), path, "live-run", footer=False)
+    view = rv.LiveColumns(rec, period=3600.0)  # nothing is due: only the explicit flushes send
+    for k in range(120):
+        for i in range(3):
+            view.add(i, 0.02 * k, [np.cos(k), np.sin(k), 9.0], [0.1 * k], {str((i + 1) % 3): 0.01})
+        if k == 59:
+            view.flush()
+    for bad in ([], "x", None):
+        with pytest.raises((ValueError, TypeError)):
+            view.add(0, 2.5, bad, [0.0], {})
+    with pytest.raises(ValueError):
+        view.add(1, 2.5, [0.0], [0.0], {"not-an-id": 0.01})
+    view.flush()
+    rec.flush()
+    rec.disconnect()
+    rows = rv.entity_rows(path)
+    assert rows == {**{f"/world/agent/{i}": 120 for i in range(3)}, **{f"/plots/input/{i}/u0": 120 for i in range(3)},
+                    **{f"/plots/delay_age/{i}/{(i + 1) % 3}": 120 for i in range(3)}}
+
+
+def test_the_recorder_returns_freed_pages_unless_the_user_says_otherwise(monkeypatch):
+    monkeypatch.delenv("MIMALLOC_PURGE_DELAY", raising=False)
+    assert rv.sdk_env() == {"MIMALLOC_PURGE_DELAY": "0"}
+    monkeypatch.setenv("MIMALLOC_PURGE_DELAY", "250")
+    assert rv.sdk_env() == {"MIMALLOC_PURGE_DELAY": "250"}
