@@ -9,7 +9,8 @@ and of its live C heap (least squares after the first minute of each process's l
 minute), whether every agent was still ticking at the end (no deadlock: each agent's last segment
 reaches the last tick), and the verification of the run directory (every check but completeness,
 which the kills break on purpose). A flat live heap under a growing RSS is retention by the
-allocator, not a leak; both are printed so that the reader can tell.
+allocator, not a leak; both are printed so that the reader can tell. The verdict ``memory_flat``
+judges the RSS slope over the second half of each long-lived process (``FLAT_KIB_PER_MIN``).
 """
 
 from __future__ import annotations
@@ -26,6 +27,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+#: "stays flat": the RSS slope over the second half of a process's life, for every process that
+#: lived through at least half of the run, is at most this (3.75 MiB an hour, under 3 % of an
+#: agent's ~140 MiB an hour). Fixed before the measurement it judges, not fitted to it.
+FLAT_KIB_PER_MIN = 64.0
 
 
 def _run_pids(rundir: Path) -> dict[str, int]:
@@ -59,6 +64,24 @@ def _own_samples(rundir: Path) -> dict[str, list[list]]:
         if mem.get("samples"):
             out[path.stem] = mem["samples"]
     return out
+
+
+def late_slopes(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, float]:
+    """Per process that was sampled over at least half of the run: the least-squares RSS slope over
+    the second half of its samples (after its first minute at least), KiB per minute."""
+    from agents.memory import slope_per_minute
+
+    out = {}
+    for key, pts in samples.items():
+        span = pts[-1][0] - pts[0][0] if pts else 0.0
+        if span >= duration / 2 and (v := slope_per_minute(pts, skip_s=max(60.0, span / 2))) is not None:
+            out[key] = v
+    return out
+
+
+def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
+    """Every long-lived process's late slope within +-limit (False when there is none to judge)."""
+    return bool(late) and all(abs(v) <= limit for v in late.values())
 
 
 def bench_soak(quick: bool, say, seed: int = 7) -> dict:
@@ -127,6 +150,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
                   for k, pts in own.items()}
     own_slopes = {k: v for k, v in own_slopes.items() if v["rss"] is not None}
     rss_end = {k: v[-1][1] for k, v in samples.items()}
+    late = late_slopes(samples, duration)
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
@@ -135,6 +159,9 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
         "own_memory_samples": own,  # [s, rss KiB, heap KiB, Python blocks, KiB returned by the trim] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
+        "memory_late_slope_kib_per_min": late,  # second half of each long-lived process's life
+        "flat_threshold_kib_per_min": FLAT_KIB_PER_MIN,
+        "memory_flat": is_flat(late),
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
         "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
     }
@@ -145,6 +172,11 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         say(f"memory slope per process after the first minute: agents median {np.median(agent_slopes):+.1f}, max |.| "
             f"{max(abs(v) for v in agent_slopes):.1f} KiB/min; recorder "
             + ", ".join(f"{v:+.1f}" for k, v in slopes.items() if k.startswith("recorder")) + " KiB/min")
+    if late:
+        worst = max(late, key=lambda k: abs(late[k]))
+        say(f"memory flat (RSS slope over the second half of each process that lived >= half the run, "
+            f"|.| <= {FLAT_KIB_PER_MIN:g} KiB/min): {result['memory_flat']}; {len(late)} processes, worst "
+            f"{worst.split('@')[0]} {late[worst]:+.1f} KiB/min")
     for kind, name, unit in (("rss", "RSS", "KiB/min"), ("heap", "live C heap", "KiB/min"),
                              ("py_blocks", "Python objects", "blocks/min"),
                              ("released_per_trim", "returned by each trim", "KiB")):
