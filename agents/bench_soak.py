@@ -154,7 +154,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
-        "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall,
+        "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall, "allocator": info.get("allocator"),
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
         "own_memory_samples": own,  # [s, rss KiB, heap KiB, Python blocks, KiB returned by the trim] per process
@@ -165,6 +165,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
         "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
     }
+    say(f"allocator of the run's processes: {info.get('allocator')}")
     say(f"kills {len(kills)}, restarts {len(result['restarts'])}, gaps {len(report['gaps'])}; every agent ticking "
         f"at the end: {result['no_deadlock']}; checks {checks}")
     agent_slopes = [v for k, v in slopes.items() if k.startswith("agent-")]
@@ -183,7 +184,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         vals = {k: v[kind] for k, v in own_slopes.items() if v[kind] is not None}
         agents_ = [v for k, v in vals.items() if k.startswith("agent-")]
         if agents_:
-            say(f"{name}, from the processes' own samples (every 5 s, freed heap trimmed first): agents median "
+            say(f"{name}, from the processes' own samples (every 5 s): agents median "
                 f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} {unit}; recorder "
                 f"{vals.get('recorder', float('nan')):+.1f} {unit}")
     return result

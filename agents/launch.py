@@ -21,10 +21,11 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from agents import rerun_view
+from agents.memory import AllocatorError, allocator_env
 from agents.scenario import Scenario
 from zennet import keys
 from zennet.clock import RunClock, serve_clock
@@ -132,6 +133,11 @@ def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
 def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: dict | None = None,
            options: LaunchOptions | None = None) -> dict:
     opts = options or LaunchOptions()
+    try:  # the agents and the recorder run for the whole run: on jemalloc where the system has it
+        alloc_env, alloc = allocator_env()
+    except AllocatorError as exc:
+        raise LaunchError(str(exc)) from None
+    opts = replace(opts, env={**alloc_env, **opts.env})
     install_signal_handlers()
     rundir.mkdir(parents=True, exist_ok=True)
     (rundir / "scenario.toml").write_text(scenario.source)
@@ -144,7 +150,7 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
     seed_port = free_port()
     procs: dict[int, subprocess.Popen] = {}
     info: dict = {"run_id": run_id, "agents": n, "local_agents": local, "exit_codes": {}, "died": {},
-                  "interrupted": False}
+                  "interrupted": False, "allocator": alloc}
     late: dict[int, int] = {}
     start_signal = StartSignal()  # a joining launcher learns t0 like its agents do
 

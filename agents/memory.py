@@ -2,22 +2,30 @@
 
 Three numbers per sample:
 - ``rss_kib``: the resident set (/proc/self/status VmRSS), what the operating system charges;
-- ``heap_kib``: the C heap in use (glibc ``mallinfo2``: allocated bytes in every arena plus the
-  mmapped chunks). Zenoh's Rust core and numpy allocate here. None where the C library is not
-  glibc >= 2.33;
+- ``heap_kib``: the C heap in use (jemalloc's ``stats.allocated`` where the run's processes use
+  jemalloc, else glibc ``mallinfo2``: allocated bytes in every arena plus the mmapped chunks).
+  Zenoh's Rust core and numpy allocate here. None where neither is available;
 - ``py_blocks``: Python's allocated object blocks (``sys.getallocatedblocks``).
 
 A live heap that stays flat while the RSS grows is memory the allocator keeps after it was freed
 (glibc gives every thread its own arena, and Zenoh's connection threads come and go with the
 peers), not a leak. With ``trim`` each sample first hands the free pages back (``malloc_trim(0)``,
 about 0.2 ms off the tick thread), so that the RSS follows the live heap more closely.
+
+Even trimmed, glibc keeps partly used pages of its arenas, and with peers coming and going the
+RSS kept growing (``zennet bench soak``). So the launcher starts the run's processes on jemalloc
+when the system has it (Debian/Ubuntu ``libjemalloc2``, BSD-licensed), through ``LD_PRELOAD``,
+with freed pages returned at once (``MALLOC_CONF=dirty_decay_ms:0,muzzy_decay_ms:0``); see
+:func:`allocator_env`. ``ZENNET_ALLOCATOR=glibc`` keeps glibc; ``=jemalloc`` insists on jemalloc.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 import sys
+import sysconfig
 import threading
 import time
 from functools import lru_cache
@@ -55,8 +63,76 @@ def rss_kib(pid: int | str = "self") -> float | None:
     return None
 
 
+JEMALLOC_CONF = "dirty_decay_ms:0,muzzy_decay_ms:0"  # freed pages go back to the system at once
+ALLOCATORS = ("auto", "jemalloc", "glibc")
+
+
+class AllocatorError(RuntimeError):
+    """ZENNET_ALLOCATOR asks for what this machine does not have (names the fix)."""
+
+
+def jemalloc_path() -> str | None:
+    """The system's jemalloc shared library, or None."""
+    arch = sysconfig.get_config_var("MULTIARCH") or ""
+    for d in (f"/usr/lib/{arch}" if arch else "", "/usr/lib64", "/usr/lib", "/usr/local/lib"):
+        path = os.path.join(d, "libjemalloc.so.2")
+        if d and os.path.exists(path):
+            return path
+    return None
+
+
+def allocator_env(environ: dict | None = None) -> tuple[dict[str, str], str]:
+    """Environment for the run's long-lived processes, and the allocator's name ("jemalloc" or
+    "glibc"). ``ZENNET_ALLOCATOR``: auto (default: jemalloc if installed), jemalloc, glibc. A
+    ``MALLOC_CONF`` the user set is kept; an ``LD_PRELOAD`` is kept and jemalloc added to it."""
+    environ = os.environ if environ is None else environ
+    choice = environ.get("ZENNET_ALLOCATOR", "auto").strip().lower() or "auto"
+    if choice not in ALLOCATORS:
+        raise AllocatorError(f"ZENNET_ALLOCATOR={choice}: use {', '.join(ALLOCATORS)}")
+    path = jemalloc_path() if sys.platform.startswith("linux") and choice != "glibc" else None
+    if path is None:
+        if choice == "jemalloc":
+            raise AllocatorError("ZENNET_ALLOCATOR=jemalloc: libjemalloc.so.2 not found; install libjemalloc2 "
+                                 "(apt-get install libjemalloc2) or unset ZENNET_ALLOCATOR")
+        return {}, "glibc"
+    preload = " ".join(p for p in (environ.get("LD_PRELOAD", ""), path) if p)
+    return {"LD_PRELOAD": preload, "MALLOC_CONF": environ.get("MALLOC_CONF", JEMALLOC_CONF)}, "jemalloc"
+
+
+@lru_cache(maxsize=1)
+def _jemalloc():
+    """jemalloc's ``mallctl`` when this process runs on jemalloc, else None."""
+    try:
+        fn = ctypes.CDLL(None).mallctl
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = [ctypes.c_char_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t), ctypes.c_void_p,
+                   ctypes.c_size_t]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def allocator() -> str:
+    """The C allocator of this process: "jemalloc", "glibc" or "other"."""
+    return "jemalloc" if _jemalloc() is not None else "glibc" if _glibc() is not None else "other"
+
+
+def _jemalloc_allocated() -> float | None:
+    mallctl = _jemalloc()
+    epoch, size = ctypes.c_uint64(1), ctypes.c_size_t(8)
+    if mallctl(b"epoch", None, None, ctypes.byref(epoch), ctypes.sizeof(epoch)) != 0:  # refresh the stats
+        return None
+    allocated = ctypes.c_size_t(0)
+    if mallctl(b"stats.allocated", ctypes.byref(allocated), ctypes.byref(size), None, 0) != 0:
+        return None
+    return allocated.value / 1024.0
+
+
 def heap_kib() -> float | None:
-    """The C heap in use, KiB: allocated bytes of every arena plus mmapped chunks (glibc only)."""
+    """The C heap in use, KiB: jemalloc's allocated bytes, or glibc's allocated bytes of every
+    arena plus mmapped chunks."""
+    if _jemalloc() is not None:
+        return _jemalloc_allocated()
     libc = _glibc()
     if libc is None:
         return None
@@ -65,9 +141,10 @@ def heap_kib() -> float | None:
 
 
 def trim() -> bool:
-    """Return the C heap's free pages to the operating system (glibc ``malloc_trim(0)``)."""
+    """Return the C heap's free pages to the operating system (glibc ``malloc_trim(0)``; nothing to
+    do under jemalloc, which returns them itself with :data:`JEMALLOC_CONF`)."""
     libc = _glibc()
-    if libc is None:
+    if libc is None or _jemalloc() is not None:
         return False
     libc.malloc_trim(0)
     return True
@@ -82,7 +159,7 @@ class MemoryMonitor:
     """
 
     def __init__(self, period: float = 5.0, trim: bool = True) -> None:
-        self.period, self.trim = float(period), bool(trim) and _glibc() is not None
+        self.period, self.trim = float(period), bool(trim) and allocator() == "glibc"
         self.samples: list[list] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="memory-monitor", daemon=True)
@@ -120,7 +197,7 @@ class MemoryMonitor:
         self.stop()
 
     def summary(self) -> dict:
-        return {"period_s": self.period, "trim": self.trim, "samples": list(self.samples)}
+        return {"period_s": self.period, "trim": self.trim, "allocator": allocator(), "samples": list(self.samples)}
 
 
 def slope_per_minute(points: list[tuple[float, float]], skip_s: float = 60.0) -> float | None:

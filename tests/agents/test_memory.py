@@ -60,3 +60,58 @@ def test_monitor_samples_on_its_own_thread_until_stopped():
     assert summary["period_s"] == 0.05 and summary["samples"] == mon.samples
     ts = [s[0] for s in summary["samples"]]
     assert ts == sorted(ts) and all(s[1] > 0 and s[3] > 0 and s[4] >= -64 for s in summary["samples"])
+
+
+def test_allocator_choice_and_environment(monkeypatch):
+    monkeypatch.setattr(memory, "jemalloc_path", lambda: "/lib/libjemalloc.so.2")
+    env, name = memory.allocator_env({})
+    assert name == "jemalloc" and env == {"LD_PRELOAD": "/lib/libjemalloc.so.2", "MALLOC_CONF": memory.JEMALLOC_CONF}
+    env, _ = memory.allocator_env({"LD_PRELOAD": "/x/libfoo.so", "MALLOC_CONF": "narenas:1"})
+    assert env == {"LD_PRELOAD": "/x/libfoo.so /lib/libjemalloc.so.2", "MALLOC_CONF": "narenas:1"}  # the user's kept
+    assert memory.allocator_env({"ZENNET_ALLOCATOR": "glibc"}) == ({}, "glibc")
+    with pytest.raises(memory.AllocatorError, match="ZENNET_ALLOCATOR=tcmalloc: use auto, jemalloc, glibc"):
+        memory.allocator_env({"ZENNET_ALLOCATOR": "tcmalloc"})
+    monkeypatch.setattr(memory, "jemalloc_path", lambda: None)
+    assert memory.allocator_env({}) == ({}, "glibc")  # auto: glibc (and its trim) where jemalloc is not installed
+    with pytest.raises(memory.AllocatorError, match="install libjemalloc2"):
+        memory.allocator_env({"ZENNET_ALLOCATOR": "jemalloc"})
+
+
+_CHILD = r"""
+import ctypes, json
+import numpy as np
+from agents import memory
+libc = ctypes.CDLL(None)
+libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+out = {"allocator": memory.allocator(), "heap0": memory.heap_kib()}
+block = np.ones(64 * 2**20 // 8)
+out["heap_array"] = memory.heap_kib()
+del block
+out["heap_freed"] = memory.heap_kib()
+blocks = [libc.malloc(16384) for _ in range(4096)]  # 64 MiB in 16 KiB blocks, touched
+for b in blocks:
+    ctypes.memset(b, 1, 16384)
+out["rss_small"] = memory.rss_kib()
+for b in blocks:
+    libc.free(b)
+out["rss_freed"] = memory.rss_kib()  # no trim: jemalloc hands the pages back by itself
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(memory.jemalloc_path() is None, reason="libjemalloc2 is not installed (apt-get install libjemalloc2)")
+def test_processes_started_with_the_allocator_environment_run_on_jemalloc_and_return_freed_pages():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env, name = memory.allocator_env({})
+    assert name == "jemalloc"
+    out = json.loads(subprocess.run([sys.executable, "-c", _CHILD], env={**os.environ, **env}, check=True,
+                                    capture_output=True, text=True).stdout)
+    assert out["allocator"] == "jemalloc"
+    assert 63 * 1024 <= out["heap_array"] - out["heap0"] <= 64 * 1024 + 256  # jemalloc's own count
+    assert out["heap_freed"] - out["heap0"] < 1024
+    assert out["rss_small"] - out["rss_freed"] >= 56 * 1024  # of the 64 MiB, at once
