@@ -21,7 +21,7 @@ from pathlib import Path
 
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
-from agents.recording import EVENTS_TOPIC, McapFile, wire_topic
+from agents.recording import EVENTS_TOPIC, WIRE_CHUNK_SIZE, McapFile, wire_topic
 from agents import rerun_view
 from zennet import codec, keys
 from zennet.clock import RunClock
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
     topics = {wire_topic(j): "zennet.WireSample" for j in range(n)}
     topics[EVENTS_TOPIC] = "zennet.Event"
     wire = McapFile(rundir / "wire.mcap", "wire", run, range(n), topics, scenario.source, design_doc,
-                    clock="recorder's run clock: seconds since t0 on CLOCK_MONOTONIC")
+                    clock="recorder's run clock: seconds since t0 on CLOCK_MONOTONIC", chunk_size=WIRE_CHUNK_SIZE)
     rec = rerun_view.open_stream(mode, rundir / "run.rrd", run, footer=False)
     view = None
     if rec is not None:

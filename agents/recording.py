@@ -36,6 +36,11 @@ from agents.mcap_index import pack_chunk_indexes
 LAYOUT_VERSION = 1
 PROFILE = "zennet"
 CHUNK_SIZE = 64 * 1024
+#: wire.mcap takes every sample of the run (1000 a second for 10 agents at 100 Hz): with 64 KiB
+#: chunks its chunk index alone grew the recorder by ~56 KiB/min (soak); 512 KiB chunks cut that
+#: 8-fold. A killed recorder loses at most its last chunk, about 1.5 s of wire samples at that rate
+#: (the agents' own files are the run's record; the report counts what the wire log misses).
+WIRE_CHUNK_SIZE = 512 * 1024
 
 _VECTOR = {"type": "array", "items": {"type": "number"}}
 _SAMPLE = {
@@ -96,10 +101,11 @@ class McapFile:
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
                  topics: dict[str, str], scenario: str = "", design: dict | None = None,
-                 versions: dict | None = None, clock: str = "simulation time, seconds from t = 0") -> None:
+                 versions: dict | None = None, clock: str = "simulation time, seconds from t = 0",
+                 chunk_size: int = CHUNK_SIZE) -> None:
         self.path = Path(path)
         self._stream = open(self.path, "wb")
-        self._writer = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self.chunk_index = pack_chunk_indexes(self._writer)  # ~80 bytes per chunk, not ~0.5 KiB
         self._writer.start(profile=PROFILE, library=f"zennet layout {LAYOUT_VERSION}")
         self.agents = list(agents)
