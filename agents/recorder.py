@@ -111,9 +111,13 @@ def main(argv=None) -> int:
         memory.stop()
         try:
             wire.close()
+        except Exception as exc:  # what is on disk stays readable (recovery); the counters are still written
+            stats.setdefault("error", f"cannot finish wire.mcap ({getattr(exc, 'strerror', None) or exc})")
+            print(f"recorder: {stats['error']}", file=sys.stderr)
+        try:
             (rundir / "recorder.json").write_text(json.dumps({**stats, "memory": memory.summary()}) + "\n")
         except OSError as exc:
-            print(f"recorder: cannot finish its files ({exc.strerror or exc})", file=sys.stderr)
+            print(f"recorder: cannot write recorder.json ({exc.strerror or exc})", file=sys.stderr)
         if rec is not None:
             try:
                 view.flush()
@@ -148,7 +152,7 @@ def _handle(item, run: str, wire: McapFile, rec, view, end: float, stats: dict) 
             return
         wire.write(wire_topic(s.sender), {"key": key, "sender": s.sender, "seq": s.seq, "t": s.t, "stamp": s.sent,
                                           "receive": received, "payload": data.decode()},
-                   received, sequence=s.seq, publish_t=max(s.sent, 0.0))
+                   received, sequence=s.seq, publish_t=s.sent)
         stats["wire_samples"] += 1
         return
     try:  # telemetry: for the view only

@@ -126,9 +126,13 @@ class McapFile:
         self.close()
 
     def write(self, topic: str, doc: dict, t: float, sequence: int = 0, publish_t: float | None = None) -> None:
-        """One JSON message; log time t (run clock, s), publish time ``publish_t`` (default t)."""
-        ns = int(round(t * 1e9))
-        pub = ns if publish_t is None else int(round(publish_t * 1e9))
+        """One JSON message; log time t (run clock, s), publish time ``publish_t`` (default t).
+        MCAP times are unsigned: a time before t0 (a sample the recorder receives a few µs before
+        its own clock reaches t0, within the clock estimate's error) is logged at 0; the message
+        keeps the real value. Once a crash in the middle of a message (a negative time) left the
+        chunk unfinishable: the recorder exited and the run's whole wire log was lost."""
+        ns = max(0, int(round(t * 1e9)))
+        pub = ns if publish_t is None else max(0, int(round(publish_t * 1e9)))
         self._writer.add_message(self._channel[topic], log_time=ns, publish_time=pub, sequence=sequence,
                                  data=json.dumps(doc, separators=(",", ":")).encode())
 
