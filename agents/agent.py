@@ -38,7 +38,7 @@ from agents.launch import StartSignal, load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
 from zennet import codec, delay_models, keys
-from zennet.clock import RunClock, offset_with_retry
+from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
 from zennet.session import declare_reliable_publisher, install_signal_handlers, open_session
@@ -68,6 +68,19 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--clock-skew", type=float, default=0.0,
                    help="fault injection: this agent's local clock runs SKEW seconds ahead")
     return p.parse_args(argv)
+
+
+def _calmer_estimate(session, run: str, skew: float, est):
+    """The clock offset measured again between the start signal and t0 (START_MARGIN, 0.5 s),
+    when the start-up burst of the run's processes (imports, connections) is over; the estimate
+    with the smaller error bound is kept. Measured: one taken during the burst had a 0.94 ms bound
+    and was 0.75 ms off, more than a loopback hop, and the neighbours saw its samples "ahead".
+    At most 8 queries of 20 ms each."""
+    try:
+        again = measure_offset(session, run, RunClock(t0=0.0, offset=skew), exchanges=8, timeout=0.02)
+    except TimeoutError:
+        return est
+    return again if again.error_bound < est.error_bound else est
 
 
 def main(argv=None) -> int:
@@ -141,6 +154,8 @@ def main(argv=None) -> int:
             if not signal.wait(session, run, args.start_timeout):
                 print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
                 return 3
+            est = _calmer_estimate(session, run, args.clock_skew, est)
+            stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
             clock = RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
             k_first = 0
             if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
