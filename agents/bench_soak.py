@@ -84,7 +84,7 @@ def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
     return bool(late) and all(abs(v) <= limit for v in late.values())
 
 
-def bench_soak(quick: bool, say, seed: int = 7) -> dict:
+def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save") -> dict:
     from agents.bench import _machine
     from agents.launch import LaunchOptions, launch
     from agents.memory import rss_kib, slope_per_minute
@@ -97,7 +97,8 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
     scenario = apply_overrides(load(ROOT / "configs" / "ch3_ring5.toml"), overrides)
     design = design_on_the_fly(scenario, lambda _m: None)
     say(f"machine: {_machine()}")
-    say(f"soak: {n} agents at {rate:g} Hz for {duration:g} s, a random agent killed every {every:g} s")
+    say(f"soak: {n} agents at {rate:g} Hz for {duration:g} s, a random agent killed every {every:g} s; "
+        f"the recorder's live view: --rerun {rerun}")
     rng = random.Random(seed)
     samples: dict[str, list[tuple[float, float]]] = {}  # role -> (run seconds, RSS KiB), per process
     kills: list[dict] = []
@@ -130,7 +131,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
         watcher.start()
         t0 = time.perf_counter()
         info = launch(scenario, rundir, design.document, lambda _m: None, overrides,
-                      LaunchOptions(rerun="save", restart=True, barrier_timeout=120.0))
+                      LaunchOptions(rerun=rerun, restart=True, barrier_timeout=120.0))
         wall = time.perf_counter() - t0
         stop.set()
         watcher.join()
@@ -154,7 +155,7 @@ def bench_soak(quick: bool, say, seed: int = 7) -> dict:
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
-        "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall, "allocator": info.get("allocator"),
+        "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall, "allocator": info.get("allocator"), "rerun": rerun,
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
         "own_memory_samples": own,  # [s, rss KiB, heap KiB, Python blocks, KiB returned by the trim] per process

@@ -292,8 +292,15 @@ def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from agents import bench
+    from agents import bench, rerun_view
 
+    if args.rerun is not None:
+        if args.suite != "soak":
+            raise ScenarioError(f"--rerun: only the soak suite has a live view; drop it for {args.suite}")
+        try:
+            rerun_view.parse_mode(args.rerun)
+        except rerun_view.RerunModeError as exc:
+            raise ScenarioError(str(exc)) from exc
     return bench.main(args)
 
 
@@ -354,6 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("suite", choices=["designer", "network", "emulation", "soak"], help="which benchmark")
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
+    b.add_argument("--rerun", default=None, metavar="MODE",
+                   help="soak only: the recorder's live view, save (default) or off (to tell its memory apart)")
     b.set_defaults(func=cmd_bench)
     return parser
 

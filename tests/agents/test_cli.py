@@ -92,3 +92,6 @@ def test_launch_and_replay_flags_fail_in_one_line(tmp_path):
     (tmp_path / "empty").mkdir()
     assert "no agent-*.mcap" in _one_line_error("replay", str(tmp_path / "empty"), "--rerun", "save")
     assert "say what to do" in _one_line_error("replay", str(tmp_path / "empty"))
+    assert "only the soak suite" in _one_line_error("bench", "designer", "--rerun", "off")
+    assert "use off, save" in _one_line_error("bench", "soak", "--rerun", "bogus", "-o", str(tmp_path / "b.json"))
+    assert not (tmp_path / "b.json").exists()
