@@ -167,23 +167,29 @@ def decimate(t: np.ndarray, hz: float = VIEW_HZ) -> np.ndarray:
     return np.unique(idx[idx < len(t)])
 
 
-def send_record(rec, record, positions: tuple[int, ...], hz: float = VIEW_HZ) -> dict[str, int]:
-    """Send a RunRecord (live or simulated MCAP) as columns; returns rows per entity."""
+def send_column(rec, entity: str, times, values) -> int:
+    """One entity's rows in one ``send_columns``: values of shape (T, 2) are 2-D points, of shape
+    (T,) scalars, at durations ``times`` on the ``sim_time`` timeline; returns T."""
     import rerun as rr
 
+    values = np.asarray(values, float)
+    index = [rr.TimeColumn(TIMELINE, duration=np.asarray(times, float))]
+    column = rr.Points2D.columns(positions=values) if values.ndim == 2 else rr.Scalars.columns(scalars=values)
+    rec.send_columns(entity, indexes=index, columns=column)
+    return len(values)
+
+
+def send_record(rec, record, positions: tuple[int, ...], hz: float = VIEW_HZ) -> dict[str, int]:
+    """Send a RunRecord (live or simulated MCAP) as columns; returns rows per entity."""
     rows: dict[str, int] = {}
     for i in sorted(record.t):
         idx = decimate(record.t[i], hz)
         if len(idx) == 0:
             continue
-        times = rr.TimeColumn(TIMELINE, duration=record.t[i][idx])
-        pos = plane(record.x[i][idx][:, list(positions)])
-        rec.send_columns(agent_entity(i), indexes=[times], columns=rr.Points2D.columns(positions=pos))
-        rows[agent_entity(i)] = len(idx)
+        times = record.t[i][idx]
+        rows[agent_entity(i)] = send_column(rec, agent_entity(i), times, plane(record.x[i][idx][:, list(positions)]))
         for k in range(record.u[i].shape[1]):
-            rec.send_columns(input_entity(i, k), indexes=[times],
-                             columns=rr.Scalars.columns(scalars=record.u[i][idx, k]))
-            rows[input_entity(i, k)] = len(idx)
+            rows[input_entity(i, k)] = send_column(rec, input_entity(i, k), times, record.u[i][idx, k])
         ages: dict[int, list[tuple[float, float]]] = {}
         for k in idx:
             for s in record.used[i][k]:
@@ -191,28 +197,22 @@ def send_record(rec, record, positions: tuple[int, ...], hz: float = VIEW_HZ) ->
                     ages.setdefault(s["sender"], []).append((record.t[i][k], 1e3 * s["age"]))
         for j, pairs in sorted(ages.items()):
             arr = np.array(pairs)
-            rec.send_columns(age_entity(i, j), indexes=[rr.TimeColumn(TIMELINE, duration=arr[:, 0])],
-                             columns=rr.Scalars.columns(scalars=arr[:, 1]))
-            rows[age_entity(i, j)] = len(arr)
+            rows[age_entity(i, j)] = send_column(rec, age_entity(i, j), arr[:, 0], arr[:, 1])
     return rows
 
 
 class LiveColumns:
     """The live view's decimated rows (position, inputs, delay ages in ms), buffered per entity and
-    sent as columns every ``period`` seconds of wall time: one chunk per entity per flush instead of
-    one ``log`` call per row. Measured in a recorder-like loop (10 agents at 50 Hz, 8 min): the
-    row-by-row stream grew the process by +14..+68 KiB/min and wrote 124 MB; columns every second,
-    +7 KiB/min and 35 MB. A live viewer lags by at most ``period``."""
+    sent as columns (:func:`send_column`) every ``period`` seconds of wall time: one chunk per
+    entity per flush instead of one ``log`` call per row. Measured in a recorder-like loop (10
+    agents at 50 Hz, 8 min, without :func:`sdk_env`): row by row the process grew +181 KiB/min and
+    wrote 124 MB; columns every second, +51 KiB/min and 35 MB, at about a tenth of the CPU. A live
+    viewer lags by at most ``period``."""
 
     def __init__(self, rec, period: float = LIVE_FLUSH_S) -> None:
         self.rec, self.period = rec, period
-        self._rows: dict[str, tuple[str, list[float], list]] = {}  # entity -> (kind, times, values)
+        self._rows: dict[str, tuple[list[float], list]] = {}  # entity -> (times, values)
         self._last = time.monotonic()
-
-    def _add(self, entity: str, kind: str, t: float, value) -> None:
-        row = self._rows.setdefault(entity, (kind, [], []))
-        row[1].append(t)
-        row[2].append(value)
 
     def add(self, agent: int, t: float, position, u, ages: dict) -> None:
         """One decimated row of one agent; sent at the next flush that is due. A malformed row
@@ -220,12 +220,14 @@ class LiveColumns:
         p = np.asarray(position, float)
         if p.ndim != 1 or p.size == 0:
             raise ValueError(f"position {position!r}: expected a list of 1 or more coordinates")
-        point = plane(p[None, :])[0]
-        rows = [(agent_entity(agent), "point", point)]
-        rows += [(input_entity(agent, k), "scalar", float(v)) for k, v in enumerate(u)]
-        rows += [(age_entity(agent, int(j)), "scalar", 1e3 * float(age)) for j, age in ages.items()]
-        for entity, kind, value in rows:
-            self._add(entity, kind, float(t), value)
+        rows = [(agent_entity(agent), plane(p[None, :])[0])]
+        rows += [(input_entity(agent, k), float(v)) for k, v in enumerate(u)]
+        rows += [(age_entity(agent, int(j)), 1e3 * float(age)) for j, age in ages.items()]
+        t = float(t)
+        for entity, value in rows:
+            times, values = self._rows.setdefault(entity, ([], []))
+            times.append(t)
+            values.append(value)
         self.flush_if_due()
 
     def flush_if_due(self) -> None:
@@ -234,15 +236,9 @@ class LiveColumns:
 
     def flush(self) -> None:
         """Send every buffered row now."""
-        import rerun as rr
-
         self._last = time.monotonic()
-        for entity, (kind, times, values) in sorted(self._rows.items()):
-            index = [rr.TimeColumn(TIMELINE, duration=np.asarray(times))]
-            if kind == "point":
-                self.rec.send_columns(entity, indexes=index, columns=rr.Points2D.columns(positions=np.asarray(values)))
-            else:
-                self.rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values)))
+        for entity, (times, values) in sorted(self._rows.items()):
+            send_column(self.rec, entity, times, values)
         self._rows.clear()
 
 
