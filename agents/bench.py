@@ -259,7 +259,8 @@ def main(args: argparse.Namespace) -> int:
     elif args.suite == "soak":
         from agents.bench_soak import bench_soak
 
-        result = bench_soak(args.quick, say, rerun=getattr(args, "rerun", None) or "save")
+        result = bench_soak(args.quick, say, rerun=getattr(args, "rerun", None) or "save",
+                            duration=getattr(args, "duration", None))
     else:
         result = bench_network(args.quick, say) if args.suite == "network" else bench_designer(args.quick, say)
     out = Path(args.output or f"bench-{args.suite}.json")

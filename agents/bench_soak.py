@@ -1,6 +1,7 @@
 """``zennet bench soak``: a long live run under random kills and restarts.
 
-10 agents at 100 Hz for 10 minutes (``--quick``: 5 agents, 2 minutes); every 30 s one agent,
+10 agents at 100 Hz for 10 minutes (``--quick``: 5 agents, 2 minutes; ``--duration S`` for
+longer, to see where the memory levels off); every 30 s one agent,
 chosen at random (seeded), is SIGKILLed and the launcher restarts it (``restart`` option: it
 rejoins and the replay marks the gap). Every 5 s the resident memory of every process of the run
 is sampled from /proc, and every process that ends normally reports its own samples (every 5 s:
@@ -31,6 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
 #: lived through at least half of the run, is at most this (3.75 MiB an hour, under 3 % of an
 #: agent's ~140 MiB an hour). Fixed before the measurement it judges, not fitted to it.
 FLAT_KIB_PER_MIN = 64.0
+#: the shortest soak (``--duration``): the first minute of each process is its warm-up, and the
+#: verdict needs a second half after it with kills in it
+MIN_DURATION_S = 120.0
 
 
 def _run_pids(rundir: Path) -> dict[str, int]:
@@ -84,7 +88,7 @@ def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
     return bool(late) and all(abs(v) <= limit for v in late.values())
 
 
-def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save") -> dict:
+def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: float | None = None) -> dict:
     from agents.bench import _machine
     from agents.launch import LaunchOptions, launch
     from agents.memory import rss_kib, slope_per_minute
@@ -92,7 +96,8 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save") -> dict:
     from agents.simulate import design_on_the_fly
     from agents.verify import verify
 
-    n, rate, duration, every = (5, 100.0, 120.0, 30.0) if quick else (10, 100.0, 600.0, 30.0)
+    n, rate, default, every = (5, 100.0, 120.0, 30.0) if quick else (10, 100.0, 600.0, 30.0)
+    duration = float(duration or default)
     overrides = {"agents": n, "rate_hz": rate, "duration": duration}
     scenario = apply_overrides(load(ROOT / "configs" / "ch3_ring5.toml"), overrides)
     design = design_on_the_fly(scenario, lambda _m: None)

@@ -301,6 +301,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
             rerun_view.parse_mode(args.rerun)
         except rerun_view.RerunModeError as exc:
             raise ScenarioError(str(exc)) from exc
+    if args.duration is not None:
+        from agents.bench_soak import MIN_DURATION_S
+
+        if args.suite != "soak":
+            raise ScenarioError(f"--duration: only the soak suite runs for a chosen time; drop it for {args.suite}")
+        if not args.duration >= MIN_DURATION_S:
+            raise ScenarioError(f"--duration {args.duration:g}: give at least {MIN_DURATION_S:g} s (the first minute "
+                                "of each process is its warm-up, and a kill comes every 30 s)")
     return bench.main(args)
 
 
@@ -363,6 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
     b.add_argument("--rerun", default=None, metavar="MODE",
                    help="soak only: the recorder's live view, save (default) or off (to tell its memory apart)")
+    b.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="soak only: run for S seconds (default 600, --quick 120), e.g. 1800 to see where memory levels off")
     b.set_defaults(func=cmd_bench)
     return parser
 

@@ -94,4 +94,6 @@ def test_launch_and_replay_flags_fail_in_one_line(tmp_path):
     assert "say what to do" in _one_line_error("replay", str(tmp_path / "empty"))
     assert "only the soak suite" in _one_line_error("bench", "designer", "--rerun", "off")
     assert "use off, save" in _one_line_error("bench", "soak", "--rerun", "bogus", "-o", str(tmp_path / "b.json"))
+    assert "only the soak suite" in _one_line_error("bench", "network", "--duration", "900")
+    assert "at least 120 s" in _one_line_error("bench", "soak", "--duration", "30", "-o", str(tmp_path / "b.json"))
     assert not (tmp_path / "b.json").exists()
