@@ -9,7 +9,11 @@ Checks (all must hold for ``verified``):
    delay error |age - target| is reported (p50/p99/max) with the late and stale counts;
 4. integrity: every sample used exists in its sender's own log with the same sample time and value,
    and in the wire log (wire.mcap) with the same payload; samples the receivers never got (lost)
-   are counted;
+   are counted. One exception, reported and not held against it: a sample a killed sender
+   published as it died can reach a neighbour and neither the recorder nor the sender's own file
+   (SIGKILL between its sends; seen in CI). Such a sample is after every record of its sender's
+   dying process, before that process's "lost" event; ``losses`` counts it as
+   ``samples_used_but_in_no_log``;
 5. fidelity: against the reference simulator on the same scenario and delay realisation, the
    largest position deviation relative to the initial spread, within ``FIDELITY_TOL``;
 6. complete: every agent logged every tick (a killed agent, a truncated file or an interrupted run
@@ -86,6 +90,23 @@ def wire_log(rundir: Path) -> tuple[dict[tuple[int, int], dict], list[dict], boo
     return samples, events, recovered
 
 
+def died_unrecorded(log: dict | None, wire_seqs: list[int], lost_times: list[float], seq: int,
+                    sample_time: float) -> bool:
+    """Whether an unrecorded sample (sender's ``seq``) was sent by a process of its sender as it was
+    killed: the sender's file was cut (``recovered``), no seq after ``seq`` is on record until the
+    sender's next process starts (a restart's gap in its ticks) or at all, and the sender's
+    liveliness was lost (``lost_times``, recorder's clock) at or after ``sample_time``."""
+    if log is None or not log["recovered"] or not any(t >= sample_time for t in lost_times):
+        return False
+    ticks = log["tick"]
+    k = int(np.searchsorted(ticks, seq, side="right"))  # the first own tick after seq
+    nxt = int(ticks[k]) if k < len(ticks) else None
+    if nxt is not None and (k == 0 or int(ticks[k - 1]) == nxt - 1):
+        return False  # no restart between seq and the next own tick: that process was alive
+    w = int(np.searchsorted(wire_seqs, seq, side="right"))  # the first wire seq after seq
+    return w == len(wire_seqs) or (nxt is not None and wire_seqs[w] >= nxt)
+
+
 def verify(rundir: Path) -> dict:
     from agents import simulate as sim
     from agents.agent import output_law
@@ -100,6 +121,14 @@ def verify(rundir: Path) -> dict:
     logs = {i: log for i, log in all_logs.items() if log is not None}
     wire = wire_log(rundir)
     wire_samples = wire[0] if wire else {}
+    wire_seqs: dict[int, list[int]] = {}
+    for sender, seq in sorted(wire_samples):
+        wire_seqs.setdefault(sender, []).append(seq)
+    lost_times: dict[int, list[float]] = {}
+    for e in (wire[1] if wire else []):
+        if e["kind"] == "lost":
+            lost_times.setdefault(e["agent"], []).append(e["t"])
+    in_no_log: dict[int, set] = {}  # sender -> seqs sent as its process was killed, used, on no record
     plant = ZohPlant(scenario.agent.A, scenario.agent.B)
     du_max, dx_max, errors, early, stale = 0.0, 0.0, [], 0, 0
     missing = [i for i in range(n) if i not in logs]
@@ -146,7 +175,11 @@ def verify(rundir: Path) -> dict:
                     integrity_bad += not ok
                 if s["sender"] != i and wire is not None:
                     w = wire_samples.get((s["sender"], seq))
-                    if w is None:
+                    if w is None and not in_sender and died_unrecorded(
+                            sender, wire_seqs.get(s["sender"], []), lost_times.get(s["sender"], []), seq,
+                            s["sample_time"]):
+                        in_no_log.setdefault(s["sender"], set()).add(seq)
+                    elif w is None:
                         not_in_wire += 1
                     else:
                         got = codec.decode(w["payload"].encode())
@@ -191,6 +224,7 @@ def verify(rundir: Path) -> dict:
                 "segments": 0 if not log else log["segments"],
                 "stopped": counters.get(i, {}).get("stopped"),
                 "samples_used_by_others_only_in_wire_log": len(wire_only.get(i, ())),
+                "samples_used_but_in_no_log": len(in_no_log.get(i, ())),
                 "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
             }
     err = np.array(errors) * 1e3 if errors else np.zeros(1)
@@ -239,6 +273,7 @@ def verify(rundir: Path) -> dict:
                              for link in cnt.get("links", {}).values()),
         "wire": None if wire is None else {
             "samples": len(wire_samples), "used_but_not_on_wire": not_in_wire, "recovered": wire[2],
+            "used_in_no_log": {str(j): sorted(q) for j, q in sorted(in_no_log.items())},
             "events": wire[1],
             "latency_ms": None if latency is None else {"p50": float(np.percentile(latency, 50)),
                                                         "p99": float(np.percentile(latency, 99)),
