@@ -87,11 +87,19 @@ def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
     h = hosts
     # 40 ms each way (symmetric: the clock estimate stays unbiased); host b's clients reach each other
     # through the router, twice across the link: 80 ms, still well below tau = 140 ms
-    with delayed_link_b(h, 40) as (endpoint, how):
-        report = split_run(h, design, tmp_path, "mh40", b_endpoint=endpoint)
+    for attempt in ("first", "again"):
+        work = tmp_path / attempt
+        with delayed_link_b(h, 40) as (endpoint, how):
+            report = split_run(h, design, work, f"mh40{attempt}", b_endpoint=endpoint)
+        links = _all_links(work / "a")
+        # a late sample between agents 0 and 1 (host a, no delay, 140 ms to spare) means the whole
+        # machine stalled (seen once in CI: 7 and 11 late there, latency max 191 ms): run once more.
+        # Late samples only on the delayed links fail at once, as does a second stall.
+        if links[(0, 1)]["late"] == 0 and links[(1, 0)]["late"] == 0:
+            break
+        report_line(f"{how}: the {attempt} run stalled (late samples on host a's undelayed link)")
     latency = report["wire"]["latency_ms"]
     assert latency["p50"] > 35  # the recorder (host a) sees b's samples 40 ms late ... (a's: ~0)
-    links = _all_links(tmp_path / "a")
     assert all(link["late"] == 0 for link in links.values())  # ... but 40 and 80 ms < tau = 140 ms
     assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6, report["checks"]
     report_line(f"{how}, 40 ms each way < tau: late samples 0, delay error max {report['delay_error_ms']['max']:.1e} ms, "
