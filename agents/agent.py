@@ -15,7 +15,7 @@ neighbours resume using it as soon as its samples arrive. If the launcher's live
 finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
 target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
 stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
-delay ages) for the recorder's live Rerun view, which no control law reads. Its report
+delay ages) for the live Rerun view (agents.viewer), which no control law reads. Its report
 (RUN/agent-<i>.json) holds the counters per link, the CPU seconds and its own memory every 5 s
 (:mod:`agents.memory`: RSS and the live C heap, freed heap returned to the OS first).
 """

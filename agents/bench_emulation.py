@@ -1,7 +1,7 @@
 """``zennet bench emulation``: how many live agents this machine keeps on time.
 
 For each tick rate (100 and 200 Hz) the thesis ring is launched live (real processes, Zenoh,
-recorder and Rerun file sink on, as ``zennet launch`` runs it) with N = 5, 10, ... agents until more
+recorder and the viewer's Rerun file sink on, as ``zennet launch`` runs it) with N = 5, 10, ... agents until more
 than ``LATE_LIMIT`` of the ticks wake late (more than half a period after their deadline); the
 largest N under the limit is the answer for that rate. Each row also reports the CPU per agent
 (its process time over the run's wall time), and at N = 5 and 10 the applied delay error and the

@@ -35,10 +35,12 @@ FLAT_KIB_PER_MIN = 64.0
 #: the shortest soak (``--duration``): the first minute of each process is its warm-up, and the
 #: verdict needs a second half after it with kills in it
 MIN_DURATION_S = 120.0
+#: the run's listening processes besides the agents (the viewer only with a live view)
+LISTENERS = ("recorder", "viewer")
 
 
 def _run_pids(rundir: Path) -> dict[str, int]:
-    """PIDs of the run's agent and recorder processes, by role (agent-<i>, recorder)."""
+    """PIDs of the run's agent, recorder and viewer processes, by role (agent-<i>, recorder, viewer)."""
     out = {}
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
@@ -54,13 +56,15 @@ def _run_pids(rundir: Path) -> dict[str, int]:
             out[f"agent-{argv[argv.index('--id') + 1]}"] = int(proc.name)
         elif "agents.recorder" in argv:
             out["recorder"] = int(proc.name)
+        elif "agents.viewer" in argv:
+            out["viewer"] = int(proc.name)
     return out
 
 
 def _own_samples(rundir: Path) -> dict[str, list[list]]:
-    """The memory samples the run's processes wrote themselves: {agent-<i>.<segment> | recorder: samples}."""
+    """The memory samples the run's processes wrote themselves: {agent-<i>.<segment> | recorder | viewer: samples}."""
     out = {}
-    for path in sorted(rundir.glob("agent-*.json")) + [rundir / "recorder.json"]:
+    for path in sorted(rundir.glob("agent-*.json")) + [rundir / f"{name}.json" for name in LISTENERS]:
         try:
             mem = json.loads(path.read_text()).get("memory") or {}
         except (OSError, ValueError):
@@ -103,7 +107,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
     design = design_on_the_fly(scenario, lambda _m: None)
     say(f"machine: {_machine()}")
     say(f"soak: {n} agents at {rate:g} Hz for {duration:g} s, a random agent killed every {every:g} s; "
-        f"the recorder's live view: --rerun {rerun}")
+        f"the live view: --rerun {rerun}")
     rng = random.Random(seed)
     samples: dict[str, list[tuple[float, float]]] = {}  # role -> (run seconds, RSS KiB), per process
     kills: list[dict] = []
@@ -177,8 +181,9 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
     agent_slopes = [v for k, v in slopes.items() if k.startswith("agent-")]
     if agent_slopes:
         say(f"memory slope per process after the first minute: agents median {np.median(agent_slopes):+.1f}, max |.| "
-            f"{max(abs(v) for v in agent_slopes):.1f} KiB/min; recorder "
-            + ", ".join(f"{v:+.1f}" for k, v in slopes.items() if k.startswith("recorder")) + " KiB/min")
+            f"{max(abs(v) for v in agent_slopes):.1f} KiB/min"
+            + "".join(f"; {k.split('@')[0]} {v:+.1f}" for k, v in slopes.items() if k.split("@")[0] in LISTENERS)
+            + " KiB/min")
     if late:
         worst = max(late, key=lambda k: abs(late[k]))
         say(f"memory flat (RSS slope over the second half of each process that lived >= half the run, "
@@ -191,6 +196,6 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         agents_ = [v for k, v in vals.items() if k.startswith("agent-")]
         if agents_:
             say(f"{name}, from the processes' own samples (every 5 s): agents median "
-                f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} {unit}; recorder "
-                f"{vals.get('recorder', float('nan')):+.1f} {unit}")
+                f"{np.median(agents_):+.1f}, max |.| {max(map(abs, agents_)):.1f} {unit}"
+                + "".join(f"; {k} {vals[k]:+.1f}" for k in LISTENERS if k in vals) + f" {unit}")
     return result

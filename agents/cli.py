@@ -219,6 +219,10 @@ def _report_table(report: dict) -> str:
     for i, loss in report["losses"].items():
         rows.append((f"agent {i} incomplete", f"{loss['ticks_logged']}/{loss['ticks_expected']} ticks, file "
                                               f"{loss['file']}"))
+    viewer = (report.get("launch") or {}).get("viewer_exit_code")
+    if viewer not in (None, 0):  # the view only: the checks rest on the MCAP files
+        rows.append(("live view", f"the viewer exited with {viewer}: run.rrd may end early; "
+                                  "zennet replay RUN --rerun save rebuilds the view"))
     failed = [k for k, ok in report["checks"].items() if not ok]
     rows.append(("verified", report["verified"] if not failed else f"False (failed: {', '.join(failed)})"))
     return _table_text(rows)
@@ -370,7 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
     b.add_argument("--rerun", default=None, metavar="MODE",
-                   help="soak only: the recorder's live view, save (default) or off (to tell its memory apart)")
+                   help="soak only: the live view, save (default) or off (no viewer process)")
     b.add_argument("--duration", type=float, default=None, metavar="S",
                    help="soak only: run for S seconds (default 600, --quick 120), e.g. 1800 to see where memory levels off")
     b.set_defaults(func=cmd_bench)

@@ -1,9 +1,10 @@
 """``zennet launch``: start the agent processes of a scenario, barrier, t0, wait, verify.
 
 The launcher writes the run directory (scenario.toml, overrides.json, design.json), starts one
-``agents.agent`` process per local agent and the recorder (plain subprocesses, never forked after
-Zenoh is open), joins the mesh itself, waits until every agent's liveliness token (and the
-recorder's) is visible (cold starts of many processes on two cores take seconds), then publishes
+``agents.agent`` process per local agent, the recorder (``agents.recorder``: wire.mcap) and,
+unless ``--rerun off``, the viewer (``agents.viewer``: the live Rerun view) as plain subprocesses,
+never forked after Zenoh is open; joins the mesh itself, waits until every agent's liveliness
+token (and the recorder's and viewer's) is visible (cold starts of many processes on two cores take seconds), then publishes
 t0 a little in the future and waits for the agents to finish, showing progress (alive, run time,
 late ticks). An agent that dies mid-run is noted (exit code, run time) and the others go on.
 Ctrl-C or SIGTERM stops every process cleanly; their files stay readable.
@@ -102,7 +103,7 @@ def load_run_scenario(rundir: Path) -> Scenario:
 
 @dataclass(frozen=True)
 class LaunchOptions:
-    rerun: str = "save"  # the recorder's Rerun sink: off | save | spawn | connect=URL
+    rerun: str = "save"  # the viewer's Rerun sink: off (no viewer) | save | spawn | connect=URL
     only_agents: tuple[int, ...] | None = None  # None: all agents on this machine
     join: bool = False  # another launcher publishes t0 (and runs the recorder)
     run_id: str | None = None  # required across machines: the same on every launcher
@@ -161,7 +162,8 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
         except (ValueError, KeyError, TypeError):
             pass
 
-    recorder = server = None
+    server = None
+    listeners: dict[str, subprocess.Popen] = {}  # the recorder, and the viewer unless --rerun off
     with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
         token = None
         subs = [session.declare_subscriber(keys.all_telemetry(run_id), on_telemetry)]
@@ -174,10 +176,8 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
             for i in local:
                 procs[i] = start_agent(i)
             if opts.recorder and not opts.join:
-                recorder = _spawn(["agents.recorder", "--rundir", str(rundir), "--port", str(free_port()),
-                                   "--seed-port", str(seed_port), "--run-id", run_id, "--rerun", opts.rerun],
-                                  rundir / "recorder.log", {**rerun_view.sdk_env(), **opts.env})
-            info["barrier_seconds"] = _barrier(session, run_id, n, procs, recorder, rundir, opts, say)
+                listeners = _start_listeners(rundir, seed_port, run_id, opts)
+            info["barrier_seconds"] = _barrier(session, run_id, n, procs, listeners, rundir, opts, say)
             if opts.join:
                 from agents.collect import FileServer
 
@@ -210,9 +210,10 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
             say("interrupted: stopping every process (their files are kept)")
         finally:
             _stop(procs.values(), info, procs)
-            if recorder is not None:
-                _stop([recorder], {"exit_codes": {}}, {"recorder": recorder})
-                info["recorder_exit_code"] = recorder.returncode
+            if listeners:
+                _stop(listeners.values(), {"exit_codes": {}}, listeners)
+                for name, p in listeners.items():
+                    info[f"{name}_exit_code"] = p.returncode
             for s in subs:
                 s.undeclare()
             if server is not None:
@@ -239,26 +240,44 @@ def _serve_until_collected(session, run_id: str, server, say) -> bool:
     return server.served.is_set()
 
 
-def _barrier(session, run_id: str, n: int, procs: dict, recorder, rundir: Path, opts: LaunchOptions, say) -> float:
+def _start_listeners(rundir: Path, seed_port: int, run_id: str, opts: LaunchOptions) -> dict[str, subprocess.Popen]:
+    """The recorder (wire.mcap) and, unless ``--rerun off``, the viewer (the live Rerun view, on
+    :func:`rerun_view.sdk_env`), by name."""
+    common = ["--rundir", str(rundir), "--seed-port", str(seed_port), "--run-id", run_id]
+    out = {"recorder": _spawn(["agents.recorder", "--port", str(free_port()), *common], rundir / "recorder.log",
+                              opts.env)}
+    if rerun_view.parse_mode(opts.rerun).kind != "off":
+        out["viewer"] = _spawn(["agents.viewer", "--port", str(free_port()), *common, "--rerun", opts.rerun],
+                               rundir / "viewer.log", {**rerun_view.sdk_env(), **opts.env})
+    return out
+
+
+_LISTENER_KEYS = {"recorder": keys.recorder_alive, "viewer": keys.viewer_alive}
+
+
+def _barrier(session, run_id: str, n: int, procs: dict, listeners: dict, rundir: Path, opts: LaunchOptions,
+             say) -> float:
+    """Until every local agent and every listener (recorder, viewer) has its liveliness token."""
     start = time.monotonic()
     alive: set[int] = set()
-    recorder_up = recorder is None
-    while len(alive) < n or not recorder_up:
+    waiting = set(listeners)
+    while len(alive) < n or waiting:
         if time.monotonic() - start > opts.barrier_timeout:
-            raise LaunchError(f"only {len(alive)}/{n} agents came alive within {opts.barrier_timeout} s "
-                               f"(see {rundir}/agent-*.log)")
+            raise LaunchError(f"only {len(alive)}/{n} agents" + "".join(f" and not the {w}" for w in sorted(waiting))
+                              + f" came alive within {opts.barrier_timeout} s (see {rundir}/*.log)")
         for reply in session.liveliness().get(keys.all_alive(run_id), timeout=0.5):
             if reply.ok is not None:
                 alive.add(int(str(reply.ok.key_expr).rsplit("/", 1)[-1]))
-        if not recorder_up:
-            recorder_up = any(r.ok is not None for r in session.liveliness().get(keys.recorder_alive(run_id),
-                                                                                timeout=0.5))
+        for name in sorted(waiting):
+            if any(r.ok is not None for r in session.liveliness().get(_LISTENER_KEYS[name](run_id), timeout=0.5)):
+                waiting.discard(name)
         dead = [i for i, p in procs.items() if p.poll() is not None]
         if dead:
             raise LaunchError(f"agent(s) {dead} exited during start-up (see {rundir}/agent-*.log)")
-        if recorder is not None and recorder.poll() is not None:
-            raise LaunchError(f"the recorder exited during start-up (see {rundir}/recorder.log)")
-        say(f"  agents alive: {len(alive)}/{n}" + ("" if recorder_up else ", waiting for the recorder"))
+        for name, p in listeners.items():
+            if p.poll() is not None:
+                raise LaunchError(f"the {name} exited during start-up (see {rundir}/{name}.log)")
+        say(f"  agents alive: {len(alive)}/{n}" + "".join(f", waiting for the {w}" for w in sorted(waiting)))
     return time.monotonic() - start
 
 

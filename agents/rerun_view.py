@@ -70,7 +70,7 @@ def age_entity(i: int, j: int) -> str:
 
 
 def sdk_env() -> dict[str, str]:
-    """Environment for a process that streams to Rerun for a whole run (the recorder). The Rerun
+    """Environment for a process that streams to Rerun for a whole run (the viewer). The Rerun
     bindings bring their own allocator (mimalloc), which keeps freed pages for later by default:
     measured in a recorder-like loop (10 agents at 50 Hz, 8 min), +181 KiB/min row by row and
     +51 KiB/min with columns, against -13 and +0 KiB/min with ``MIMALLOC_PURGE_DELAY=0`` (freed

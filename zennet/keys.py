@@ -57,6 +57,11 @@ def recorder_alive(run_id: str) -> str:
     return f"{PREFIX}/{_check(run_id)}/recorder"
 
 
+def viewer_alive(run_id: str) -> str:
+    """Liveliness token of the run's live-view process (the launcher waits for it when it runs one)."""
+    return f"{PREFIX}/{_check(run_id)}/viewer"
+
+
 def launcher_alive(run_id: str) -> str:
     """Liveliness token of the launcher that published t0: agents stop when it disappears."""
     return f"{PREFIX}/{_check(run_id)}/launcher"

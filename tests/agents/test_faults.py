@@ -22,7 +22,8 @@ def test_killed_launcher_the_agents_stop_within_two_seconds_and_keep_their_files
     _wait_until_ticking(run, 2.0)
     agents = {i: pids_with_args("agents.agent", str(run), f"--id {i} ") for i in range(5)}
     recorder = pids_with_args("agents.recorder", str(run))
-    assert all(len(p) == 1 for p in agents.values()) and len(recorder) == 1
+    viewer = pids_with_args("agents.viewer", str(run))
+    assert all(len(p) == 1 for p in agents.values()) and len(recorder) == 1 and len(viewer) == 1
     killed = time.monotonic()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
@@ -33,6 +34,7 @@ def test_killed_launcher_the_agents_stop_within_two_seconds_and_keep_their_files
     report_line(f"killed launcher: every agent stopped {elapsed:.2f} s later")
     assert elapsed < 2.0
     assert wait_for(lambda: not _running(recorder[0]), timeout=10), "the recorder outlived the launcher"
+    assert wait_for(lambda: not _running(viewer[0]), timeout=10), "the viewer outlived the launcher"
     for i in range(5):
         rec = read_run(run / f"agent-{i}.mcap")
         assert not rec.recovered and len(rec.t[i]) > 200  # finished properly, after some ticks
@@ -70,6 +72,22 @@ def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design)
     assert not report["checks"]["integrity"] and not report["verified"]  # ... and the report says so
     for i in range(5):
         assert len(read_run(run / f"agent-{i}.mcap").t[i]) == 6 * 200 + 1
+
+
+def test_killed_viewer_costs_the_live_view_only(tmp_path, ring_design):  # noqa: F811
+    run = tmp_path / "run"
+    proc = _launch_process(run, ring_design, "--duration", "6")
+    _wait_until_ticking(run, 2.0)
+    viewer = pids_with_args("agents.viewer", str(run))
+    assert len(viewer) == 1
+    os.kill(viewer[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    report = json.loads((run / "report.json").read_text())
+    assert report["verified"], report["checks"]  # the wire log and every check are untouched
+    assert report["wire"]["used_but_not_on_wire"] == 0 and not report["wire"]["recovered"]
+    assert report["launch"]["viewer_exit_code"] == -signal.SIGKILL and report["launch"]["recorder_exit_code"] == 0
+    assert main(["replay", str(run), "--rerun", "save"]) == 0  # the view, rebuilt from the MCAP files
+    assert (run / "replay.rrd").stat().st_size > 0
 
 
 def _live(tmp_path: Path, design: Path, text: str | None = None, duration: float = 5.0, **options) -> dict:

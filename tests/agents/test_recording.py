@@ -54,10 +54,10 @@ def test_a_sample_received_just_before_t0_is_recorded_and_the_wire_log_finishes(
 
     topics = {wire_topic(0): "zennet.WireSample", EVENTS_TOPIC: "zennet.Event"}
     wire = McapFile(tmp_path / "wire.mcap", "wire", "r1", [0], topics)
-    stats = {"wire_samples": 0, "telemetry": 0, "before_start": 0, "rejected": 0, "events": 0}
+    stats = {"wire_samples": 0, "before_start": 0, "rejected": 0, "events": 0}
     for received, sent in ((-2e-5, -3e-5), (0.01, 0.0099)):  # the first: the recorder's clock a hair behind
         data = codec.encode(codec.Sample("r1", 0, int(received > 0), max(received, 0.0), 0, (1.0,), sent))
-        _handle(("y", keys.output("r1", 0), data, received), "r1", wire, None, None, 10.0, stats)
+        _handle(("y", keys.output("r1", 0), data, received), "r1", wire, 10.0, stats)
     wire.close()
     _, messages, recovered = read_messages(tmp_path / "wire.mcap")
     assert not recovered and stats["wire_samples"] == 2

@@ -57,7 +57,7 @@ def test_columns_read_back_with_their_rows(tmp_path):
     assert rv.static_entities(path) == {"/design"}
 
 
-@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # as the recorder writes it
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # as the viewer writes it
 def test_live_columns_send_every_row_once_and_reject_a_malformed_one(tmp_path):
     path = tmp_path / "live.rrd"
     rec = rv.open_stream(rv.RerunMode("save"), path, "live-run", footer=False)
@@ -80,7 +80,7 @@ def test_live_columns_send_every_row_once_and_reject_a_malformed_one(tmp_path):
                     **{f"/plots/delay_age/{i}/{(i + 1) % 3}": 120 for i in range(3)}}
 
 
-def test_the_recorder_returns_freed_pages_unless_the_user_says_otherwise(monkeypatch):
+def test_the_viewer_returns_freed_pages_unless_the_user_says_otherwise(monkeypatch):
     monkeypatch.delenv("MIMALLOC_PURGE_DELAY", raising=False)
     assert rv.sdk_env() == {"MIMALLOC_PURGE_DELAY": "0"}
     monkeypatch.setenv("MIMALLOC_PURGE_DELAY", "250")

@@ -41,7 +41,7 @@ def test_a_default_run_listens_on_loopback_only(hosts, tmp_path):
         seen.update(_listening(h, h.a))
         time.sleep(0.5)
     proc.communicate(timeout=120)
-    assert len(seen) >= 6  # the launcher, the recorder and five agents each listen
+    assert len(seen) >= 6  # the launcher, the recorder, the viewer and five agents each listen
     assert all(addr.startswith("127.0.0.1:") for addr in seen), seen
     report_line(f"default run: {len(seen)} listening sockets seen, all on 127.0.0.1")
 

@@ -1,0 +1,99 @@
+"""The run's live view process: the agents' telemetry to Rerun (``run.rrd``, and a viewer with
+``spawn`` or ``connect=URL``).
+
+    python -m agents.viewer --rundir RUN --port P --seed-port S --run-id R [--rerun MODE]
+
+Every agent publishes decimated telemetry (position, input, delay ages, about 50 Hz) that no
+control law reads; this process sends it to Rerun as columns (:class:`agents.rerun_view.LiveColumns`)
+and marks each agent lost by liveliness on the timeline. It is its own process, apart from the
+recorder, so that the Rerun SDK's threads and allocator (mimalloc, pyarrow's pool) neither share
+the recorder's memory nor its GIL, and a viewer that stalls or dies costs the view only: the wire
+log, and the verification that rests on it, go on (tested). The launcher starts it unless
+``--rerun off``, with :func:`agents.rerun_view.sdk_env`. The loop, and the stop on SIGTERM or a
+lost launcher, are :mod:`agents.listener`'s; it always flushes what it received.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from agents import listener, rerun_view
+from agents.launch import StartSignal, load_run_scenario
+from agents.memory import MemoryMonitor
+from zennet import keys
+from zennet.session import install_signal_handlers, open_session
+
+
+def main(argv=None) -> int:
+    args = listener.parse_args("python -m agents.viewer", argv, rerun_default="save")
+    install_signal_handlers()
+    rundir = Path(args.rundir)
+    try:
+        mode = rerun_view.parse_mode(args.rerun)
+    except rerun_view.RerunModeError as exc:
+        print(f"viewer: {exc}", file=sys.stderr)
+        return 2
+    if mode.kind == "off":
+        print("viewer: --rerun off: nothing to view; the launcher does not start a viewer then", file=sys.stderr)
+        return 2
+    scenario = load_run_scenario(rundir)
+    run = args.run_id
+    end = scenario.run.duration - 1.0 / scenario.run.rate_hz
+    signal = StartSignal()
+    inbox = listener.Inbox(signal)
+    stats = {"telemetry": 0, "before_start": 0, "rejected": 0, "lost_events": 0}
+    rec = rerun_view.open_stream(mode, rundir / "run.rrd", run, footer=False)
+    rerun_view.log_design(rec, json.loads((rundir / "design.json").read_text()))
+    view = rerun_view.LiveColumns(rec)
+    net = scenario.network.session_config(args.port, args.seed_port)
+    memory = MemoryMonitor().start()
+    try:
+        with open_session(net) as session:
+            subs = [*signal.declare(session, run),
+                    session.declare_subscriber(keys.all_telemetry(run), inbox.callback("tele")),
+                    session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
+            token = session.liveliness().declare_token(keys.viewer_alive(run))
+            try:
+                inbox.serve(lambda item: _handle(item, rec, view, end, stats), signal.launcher_gone,
+                            idle=view.flush_if_due)
+            finally:
+                token.undeclare()
+                for s in subs:
+                    s.undeclare()
+    finally:
+        memory.stop()
+        try:
+            view.flush()
+        finally:
+            rec.flush()
+            rec.disconnect()
+            try:
+                (rundir / "viewer.json").write_text(json.dumps({**stats, "memory": memory.summary()}) + "\n")
+            except OSError as exc:
+                print(f"viewer: cannot write viewer.json ({exc.strerror or exc})", file=sys.stderr)
+    return 0
+
+
+def _handle(item, rec, view: rerun_view.LiveColumns, end: float, stats: dict) -> None:
+    kind, key, data, received = item
+    if kind == "event":
+        agent, t, what = listener.liveliness_event(key, data, received, end)
+        if what == "lost":
+            rerun_view.log_event(rec, t, f"agent {agent} lost (liveliness) at t = {t:.3f} s")
+            stats["lost_events"] += 1
+        return
+    if received is None:
+        stats["before_start"] += 1
+        return
+    try:
+        doc = json.loads(data)
+        view.add(int(doc["agent"]), float(doc["t"]), doc["p"], doc["u"], doc["ages"])
+        stats["telemetry"] += 1
+    except (ValueError, KeyError, TypeError, AttributeError):
+        stats["rejected"] += 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
