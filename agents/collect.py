@@ -7,7 +7,7 @@ SHA-256) and the files. The primary launcher, once its own agents have ended, as
 other agent's files are in (or nobody answers, or a timeout), checks every file against the
 manifest and writes it into its own run directory, so that the run verifies there as a whole.
 Nothing is moved: the joining host keeps its copy. File names from the network are accepted only
-as ``agent-<i>[.<segment>].(mcap|json|log)`` of an agent the primary did not run itself.
+as ``agent-<i>[.r<segment>].(mcap|json|log)`` of an agent the primary did not run itself.
 """
 
 from __future__ import annotations
@@ -21,8 +21,9 @@ from pathlib import Path
 
 from zennet import keys
 
-#: the files of one agent, all segments: agent-3.mcap, agent-3.1.mcap, agent-3.json, agent-3.log
-FILE_NAME = re.compile(r"agent-(\d+)(?:\.\d+)?\.(?:mcap|json|log)")
+#: the files of one agent, all its processes (:func:`agents.recording.segment_name`): agent-3.mcap,
+#: agent-3.json, agent-3.log, and after a restart agent-3.r1.mcap, agent-3.r1.json, ...
+FILE_NAME = re.compile(r"agent-(\d+)(?:\.r\d+)?\.(?:mcap|json|log)")
 NOBODY_S = 10.0  # no joining launcher answered for this long: nobody is serving
 COLLECT_TIMEOUT_S = 60.0  # joiners answered but were not ready (their agents still ran) for this long
 SERVE_TIMEOUT_S = 120.0  # a joining launcher waits this long for the primary to collect

@@ -4,9 +4,9 @@ The launcher writes the run directory (scenario.toml, overrides.json, design.jso
 ``agents.agent`` process per local agent, the recorder (``agents.recorder``: wire.mcap) and,
 unless ``--rerun off``, the viewer (``agents.viewer``: the live Rerun view) as plain subprocesses,
 never forked after Zenoh is open; joins the mesh itself, waits until every agent's liveliness
-token (and the recorder's and viewer's) is visible (cold starts of many processes on two cores take seconds), then publishes
-t0 a little in the future and waits for the agents to finish, showing progress (alive, run time,
-late ticks). An agent that dies mid-run is noted (exit code, run time) and the others go on.
+token (and the recorder's and viewer's) is visible (cold starts of many processes on two cores
+take seconds), then publishes t0 a little in the future and waits for the agents to finish,
+showing progress (alive, run time, late ticks). An agent that dies mid-run is noted (exit code, run time) and the others go on.
 Ctrl-C or SIGTERM stops every process cleanly; their files stay readable.
 
 Across machines (``--only-agents``): every launcher starts its own agents and waits for all N;
@@ -263,8 +263,9 @@ def _barrier(session, run_id: str, n: int, procs: dict, listeners: dict, rundir:
     waiting = set(listeners)
     while len(alive) < n or waiting:
         if time.monotonic() - start > opts.barrier_timeout:
-            raise LaunchError(f"only {len(alive)}/{n} agents" + "".join(f" and not the {w}" for w in sorted(waiting))
-                              + f" came alive within {opts.barrier_timeout} s (see {rundir}/*.log)")
+            missing = [f"{n - len(alive)} of {n} agents"] * (len(alive) < n) + [f"the {w}" for w in sorted(waiting)]
+            raise LaunchError(f"{' and '.join(missing)} did not come alive within {opts.barrier_timeout} s "
+                              f"(see {rundir}/*.log)")
         for reply in session.liveliness().get(keys.all_alive(run_id), timeout=0.5):
             if reply.ok is not None:
                 alive.add(int(str(reply.ok.key_expr).rsplit("/", 1)[-1]))

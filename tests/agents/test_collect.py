@@ -19,18 +19,27 @@ def two_sessions():
         yield a, b
 
 
-def _files(d, agents):
+def _files(d, agents) -> set[str]:
+    """An agent's files as its processes name them: a first process and a restarted one."""
+    from agents.recording import segment_name
+
     d.mkdir()
+    names = set()
     for i in agents:
-        (d / f"agent-{i}.mcap").write_bytes(bytes(range(256)) * (400 * (i + 1)))  # 100-300 KiB
-        (d / f"agent-{i}.1.mcap").write_bytes(b"segment %d" % i)
-        (d / f"agent-{i}.json").write_text(json.dumps({"id": i}))
+        (d / segment_name(i, 0, "mcap")).write_bytes(bytes(range(256)) * (400 * (i + 1)))  # 100-300 KiB
+        for seg in (0, 1):
+            (d / segment_name(i, seg, "json")).write_text(json.dumps({"id": i, "segment": seg}))
+            (d / segment_name(i, seg, "log")).write_text(f"agent {i} segment {seg}\n")
+        (d / segment_name(i, 1, "mcap")).write_bytes(b"segment %d" % i)
+        names |= {segment_name(i, seg, ext) for seg in (0, 1) for ext in ("mcap", "json", "log")}
     (d / "agent-9.mcap").write_bytes(b"not served")  # another agent's file on the same disk
+    return names
 
 
 def test_files_arrive_once_the_joiners_agents_have_ended_byte_for_byte(two_sessions, tmp_path):
     a, b = two_sessions
-    _files(tmp_path / "b", [2, 3])
+    names = _files(tmp_path / "b", [2, 3])
+    assert "agent-2.r1.mcap" in names  # a restarted agent's second process
     (tmp_path / "a").mkdir()
     server = collect.FileServer(b, "r1", tmp_path / "b", [2, 3])
     threading.Timer(1.5, server.ready).start()  # its agents end 1.5 s after the primary starts asking
@@ -40,7 +49,9 @@ def test_files_arrive_once_the_joiners_agents_have_ended_byte_for_byte(two_sessi
     assert server.served.is_set()
     for p in collect.agent_files(tmp_path / "b", [2, 3]):
         assert (tmp_path / "a" / p.name).read_bytes() == p.read_bytes()
-    assert sorted(got["files"]) == sorted(p.name for p in collect.agent_files(tmp_path / "b", [2, 3]))
+    assert set(got["files"]) == names  # every segment of every agent, and only theirs
+    for name in names:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     assert not (tmp_path / "a" / "agent-9.mcap").exists()
 
 
