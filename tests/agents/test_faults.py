@@ -101,6 +101,7 @@ def _live(tmp_path: Path, design: Path, text: str | None = None, duration: float
     run = tmp_path / "run"
     info = launch(scenario, run, load_design(design, scenario).document, lambda _m: None, {"duration": duration},
                   LaunchOptions(rerun="off", **options))
+    assert "viewer_exit_code" not in info and not (run / "viewer.json").exists()  # --rerun off: no viewer
     return {**verify(run), "launch": info, "rundir": run}
 
 
