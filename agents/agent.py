@@ -41,7 +41,7 @@ from zennet import codec, delay_models, keys
 from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
-from zennet.session import declare_reliable_publisher, install_signal_handlers, open_session
+from zennet.session import StopRequest, declare_reliable_publisher, install_signal_handlers, open_session
 
 
 def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
         subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
         pub = declare_reliable_publisher(session, keys.output(run, i))
         tele = session.declare_publisher(keys.telemetry(run, i))
-        recorder = token = None
+        recorder = token = stop = None
         try:
             # the launcher's reference clock: run time is the same on every host up to the estimate's bound
             try:
@@ -161,6 +161,9 @@ def main(argv=None) -> int:
             if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
                 x, k_first = _resume_point(rundir, i, args.segment, x, clock.now(), period, phase)
                 stats["rejoined_at_tick"] = k_first
+            # from here on SIGTERM/SIGINT end the loop between two ticks, never inside a write of the
+            # MCAP (a SystemExit there finished files whose index missed a chunk: seen in CI)
+            stop = StopRequest().install()
             recorder = McapRecorder(rundir / segment_name(i, args.segment, "mcap"), "live", run, [i], scenario.source,
                                     design.document, clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
             _warm_up(plant, x, b.shape[1], period, codec.Sample(run, i, 0, 0.0, 0, tuple(c @ x), 0.0))
@@ -170,6 +173,9 @@ def main(argv=None) -> int:
             t_prev = k_first * period + phase
             u = np.zeros(b.shape[1])
             for k in range(k_first, steps + 1):
+                if stop.is_set():
+                    stats["stopped"] = stop.name  # asked to (the launcher at the end, Ctrl-C)
+                    break
                 if signal.launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
                     stats["stopped"] = "launcher lost"
                     print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
@@ -248,7 +254,9 @@ def main(argv=None) -> int:
             except OSError as exc:
                 print(f"agent {i}: cannot write its counters ({exc.strerror or exc})", file=sys.stderr)
                 return 4
-    return 4 if stats["stopped"] and stats["stopped"].startswith("recording failed") else 0
+    if stats["stopped"] and stats["stopped"].startswith("recording failed"):
+        return 4
+    return 0 if stop is None or stop.exit_code is None else stop.exit_code
 
 
 def _resume_point(rundir: Path, i: int, segment: int, x0: np.ndarray, now: float, period: float,

@@ -2,8 +2,9 @@
 log) and the viewer (:mod:`agents.viewer`, the live Rerun view).
 
 Each opens its own Zenoh session, subscribes, and lets the Zenoh callbacks only enqueue
-``(kind, key, payload, receive time)``; its main thread handles the queue until SIGTERM (sent
-by the launcher after the agents end) or until the launcher's liveliness token is gone (a killed
+``(kind, key, payload, receive time)``; its main thread handles the queue until SIGTERM or SIGINT
+(sent by the launcher after the agents end; taken as a :class:`zennet.session.StopRequest`, so
+that no write is cut in the middle) or until the launcher's liveliness token is gone (a killed
 launcher would leave it running forever), then handles what had already arrived.
 """
 
@@ -11,8 +12,7 @@ from __future__ import annotations
 
 import argparse
 import queue
-import threading
-from typing import Callable
+from typing import Callable, Iterable
 
 from agents.launch import StartSignal
 from zennet.clock import RunClock
@@ -58,11 +58,12 @@ class Inbox:
         what = b"alive" if sample.kind == zenoh.SampleKind.PUT else b"lost"
         self._queue.put(("event", str(sample.key_expr), what, self.now()))
 
-    def serve(self, handle: Callable, stop: threading.Event, idle: Callable[[], None] | None = None) -> None:
-        """Hand each item to ``handle`` until ``stop`` is set or SIGTERM, then every item that had
+    def serve(self, handle: Callable, stops: Iterable, idle: Callable[[], None] | None = None) -> None:
+        """Hand each item to ``handle`` until one of ``stops`` is set (anything with ``is_set()``:
+        the launcher gone, a :class:`zennet.session.StopRequest`), then every item that had
         already arrived. An exception from ``handle`` (other than SystemExit) ends it at once."""
         try:
-            while not stop.is_set():
+            while not any(s.is_set() for s in stops):
                 try:
                     item = self._queue.get(timeout=POLL_S)
                 except queue.Empty:

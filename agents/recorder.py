@@ -22,12 +22,12 @@ from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from agents.recording import EVENTS_TOPIC, WIRE_CHUNK_SIZE, McapFile, wire_topic
 from zennet import codec, keys
-from zennet.session import install_signal_handlers, open_session
+from zennet.session import StopRequest, open_session
 
 
 def main(argv=None) -> int:
     args = listener.parse_args("python -m agents.recorder", argv)
-    install_signal_handlers()
+    stop = StopRequest().install()  # from now on a SIGTERM ends the loop between two writes
     rundir = Path(args.rundir)
     scenario = load_run_scenario(rundir)
     design_doc = json.loads((rundir / "design.json").read_text())
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
                     session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
             token = session.liveliness().declare_token(keys.recorder_alive(run))
             try:
-                inbox.serve(lambda item: _handle(item, run, wire, end, stats), signal.launcher_gone)
+                inbox.serve(lambda item: _handle(item, run, wire, end, stats), (signal.launcher_gone, stop))
             except OSError as exc:  # a full disk: stop recording; the agents' own files go on
                 stats["error"] = f"cannot write wire.mcap ({exc.strerror or exc})"
                 print(f"recorder: {stats['error']}; stopping", file=sys.stderr)

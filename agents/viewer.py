@@ -23,12 +23,12 @@ from agents import listener, rerun_view
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from zennet import keys
-from zennet.session import install_signal_handlers, open_session
+from zennet.session import StopRequest, open_session
 
 
 def main(argv=None) -> int:
     args = listener.parse_args("python -m agents.viewer", argv, rerun_default="save")
-    install_signal_handlers()
+    stop = StopRequest().install()  # from now on a SIGTERM ends the loop between two writes
     rundir = Path(args.rundir)
     try:
         mode = rerun_view.parse_mode(args.rerun)
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
                     session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
             token = session.liveliness().declare_token(keys.viewer_alive(run))
             try:
-                inbox.serve(lambda item: _handle(item, rec, view, end, stats), signal.launcher_gone,
+                inbox.serve(lambda item: _handle(item, rec, view, end, stats), (signal.launcher_gone, stop),
                             idle=view.flush_if_due)
             finally:
                 token.undeclare()

@@ -10,7 +10,8 @@ router from the eclipse-zenoh wheel itself.
 
 Sessions are context managers, and :func:`install_signal_handlers` turns SIGTERM/SIGINT into
 SystemExit, so that subscribers and sessions are always undeclared and closed (a callback
-subscriber left open can hang the interpreter at exit).
+subscriber left open can hang the interpreter at exit). A process that writes files turns them
+into a :class:`StopRequest` its loop checks instead, so that no write is cut in the middle.
 """
 
 from __future__ import annotations
@@ -80,6 +81,43 @@ def install_signal_handlers() -> None:
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+class StopRequest:
+    """SIGTERM and SIGINT as a request instead of an exception, from :meth:`install` until
+    :meth:`restore`: for a process that writes a file, so that no SystemExit lands in the middle of
+    a write (an MCAP writer interrupted between a chunk and its index finishes a file whose summary
+    does not match its chunks). Its loop checks :meth:`is_set` between writes and ends there."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, _frame) -> None:
+        self.signum = signum
+
+    def install(self) -> "StopRequest":
+        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        return self
+
+    def restore(self) -> None:
+        """The handlers from before :meth:`install` again (a request already made is kept)."""
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        self._old = {}
+
+    def is_set(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def name(self) -> str | None:
+        """The signal's name (``SIGTERM``); None: no request."""
+        return None if self.signum is None else signal.Signals(self.signum).name
+
+    @property
+    def exit_code(self) -> int | None:
+        """128 + the signal's number, as a shell reports a process ended by it; None: no request."""
+        return None if self.signum is None else 128 + self.signum
 
 
 def free_port() -> int:

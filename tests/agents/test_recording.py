@@ -1,5 +1,7 @@
 """The MCAP layout: a killed writer's file is recovered up to its last complete chunk."""
 
+import json
+
 import numpy as np
 from mcap.reader import make_reader
 
@@ -62,3 +64,47 @@ def test_a_sample_received_just_before_t0_is_recorded_and_the_wire_log_finishes(
     _, messages, recovered = read_messages(tmp_path / "wire.mcap")
     assert not recovered and stats["wire_samples"] == 2
     assert [m["receive"] for _, _, m in messages] == [-2e-5, 0.01]  # the real receive times are kept
+
+
+_WRITER = """
+import json, sys
+from agents.recording import McapRecorder
+from zennet.session import StopRequest
+stop = StopRequest().install()
+rec = McapRecorder(sys.argv[1], "live", "r1", [0])
+k = 0
+print("ready", flush=True)
+while not stop.is_set():
+    used = [{"sender": j, "seq": k, "sample_time": 0.005 * k, "age": 0.1, "target": 0.1, "value": [0.1 * k] * 4,
+             "stale": False, "for": j} for j in range(4)]
+    rec.tick(0, k, 0.005 * k, [1.0] * 4, [0.5], [0.0] * 4, used)
+    k += 1
+rec.close()
+json.dump({"ticks": k}, open(sys.argv[1] + ".json", "w"))
+"""
+
+
+def test_sigterm_in_the_middle_of_writing_ends_between_two_ticks_with_a_finished_file(tmp_path):
+    """The agents' loop pattern: SIGTERM at a random moment of a writing loop. With a StopRequest the
+    loop ends between two ticks and the file is finished and indexed. With SystemExit raised inside
+    a write (and the file closed in a ``finally``), 1 of these 8 files had an index that missed a
+    chunk (tried once; seen in CI too)."""
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.agents.test_launch import ROOT
+
+    rng = random.Random(3)
+    for n in range(8):
+        path = tmp_path / f"w{n}.mcap"
+        proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.2, 0.6))  # many 64 KiB chunks: the signal lands anywhere in the writer
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+        ticks = json.loads(path.with_name(path.name + ".json").read_text())["ticks"]
+        rec = read_run(path)
+        assert not rec.recovered and len(rec.t[0]) == ticks > 100
