@@ -81,6 +81,28 @@ class Inbox:
             handle(item)
 
 
+def listen(net, run: str, inbox: Inbox, data_key: str, kind: str, token_key: str, handle: Callable,
+           stop, idle: Callable[[], None] | None = None) -> None:
+    """The listening process's session: t0 and the launcher's liveliness (``inbox.signal``),
+    ``data_key`` as ``kind`` items, the agents' liveliness as events, its own liveliness token
+    ``token_key`` (the launcher's barrier waits for it); :meth:`Inbox.serve` until the launcher is
+    gone or ``stop`` is set; everything undeclared and the session closed after, also on an error."""
+    from zennet import keys
+    from zennet.session import open_session
+
+    with open_session(net) as session:
+        subs = [*inbox.signal.declare(session, run),
+                session.declare_subscriber(data_key, inbox.callback(kind)),
+                session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
+        token = session.liveliness().declare_token(token_key)
+        try:
+            inbox.serve(handle, (inbox.signal.launcher_gone, stop), idle=idle)
+        finally:
+            token.undeclare()
+            for s in subs:
+                s.undeclare()
+
+
 def liveliness_event(key: str, data: bytes, received: float | None, end: float) -> tuple[int, float, str]:
     """(agent, run time, kind) of a liveliness event: the time is -1 before t0 (the start-up
     barrier); a "lost" at or after ``end``, the run's last tick, is "finished" (the normal end)."""

@@ -22,7 +22,7 @@ from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from agents.recording import EVENTS_TOPIC, WIRE_CHUNK_SIZE, McapFile, wire_topic
 from zennet import codec, keys
-from zennet.session import StopRequest, open_session
+from zennet.session import StopRequest
 
 
 def main(argv=None) -> int:
@@ -33,8 +33,7 @@ def main(argv=None) -> int:
     design_doc = json.loads((rundir / "design.json").read_text())
     run, n = args.run_id, scenario.graph.n
     end = scenario.run.duration - 1.0 / scenario.run.rate_hz  # an agent gone after this has finished
-    signal = StartSignal()
-    inbox = listener.Inbox(signal)
+    inbox = listener.Inbox(StartSignal())
     stats = {"wire_samples": 0, "before_start": 0, "rejected": 0, "events": 0}
     topics = {wire_topic(j): "zennet.WireSample" for j in range(n)}
     topics[EVENTS_TOPIC] = "zennet.Event"
@@ -43,20 +42,11 @@ def main(argv=None) -> int:
     net = scenario.network.session_config(args.port, args.seed_port)
     memory = MemoryMonitor().start()
     try:
-        with open_session(net) as session:
-            subs = [*signal.declare(session, run),
-                    session.declare_subscriber(keys.all_outputs(run), inbox.callback("y")),
-                    session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
-            token = session.liveliness().declare_token(keys.recorder_alive(run))
-            try:
-                inbox.serve(lambda item: _handle(item, run, wire, end, stats), (signal.launcher_gone, stop))
-            except OSError as exc:  # a full disk: stop recording; the agents' own files go on
-                stats["error"] = f"cannot write wire.mcap ({exc.strerror or exc})"
-                print(f"recorder: {stats['error']}; stopping", file=sys.stderr)
-            finally:
-                token.undeclare()
-                for s in subs:
-                    s.undeclare()
+        listener.listen(net, run, inbox, keys.all_outputs(run), "y", keys.recorder_alive(run),
+                        lambda item: _handle(item, run, wire, end, stats), stop)
+    except OSError as exc:  # a full disk: stop recording; the agents' own files go on
+        stats["error"] = f"cannot write wire.mcap ({exc.strerror or exc})"
+        print(f"recorder: {stats['error']}; stopping", file=sys.stderr)
     finally:
         memory.stop()
         try:

@@ -23,7 +23,7 @@ from agents import listener, rerun_view
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from zennet import keys
-from zennet.session import StopRequest, open_session
+from zennet.session import StopRequest
 
 
 def main(argv=None) -> int:
@@ -41,8 +41,7 @@ def main(argv=None) -> int:
     scenario = load_run_scenario(rundir)
     run = args.run_id
     end = scenario.run.duration - 1.0 / scenario.run.rate_hz
-    signal = StartSignal()
-    inbox = listener.Inbox(signal)
+    inbox = listener.Inbox(StartSignal())
     stats = {"telemetry": 0, "before_start": 0, "rejected": 0, "lost_events": 0}
     rec = rerun_view.open_stream(mode, rundir / "run.rrd", run, footer=False)
     rerun_view.log_design(rec, json.loads((rundir / "design.json").read_text()))
@@ -50,18 +49,8 @@ def main(argv=None) -> int:
     net = scenario.network.session_config(args.port, args.seed_port)
     memory = MemoryMonitor().start()
     try:
-        with open_session(net) as session:
-            subs = [*signal.declare(session, run),
-                    session.declare_subscriber(keys.all_telemetry(run), inbox.callback("tele")),
-                    session.liveliness().declare_subscriber(keys.all_alive(run), inbox.on_alive, history=True)]
-            token = session.liveliness().declare_token(keys.viewer_alive(run))
-            try:
-                inbox.serve(lambda item: _handle(item, rec, view, end, stats), (signal.launcher_gone, stop),
-                            idle=view.flush_if_due)
-            finally:
-                token.undeclare()
-                for s in subs:
-                    s.undeclare()
+        listener.listen(net, run, inbox, keys.all_telemetry(run), "tele", keys.viewer_alive(run),
+                        lambda item: _handle(item, rec, view, end, stats), stop, idle=view.flush_if_due)
     finally:
         memory.stop()
         try:
