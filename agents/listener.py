@@ -61,18 +61,15 @@ class Inbox:
     def serve(self, handle: Callable, stops: Iterable, idle: Callable[[], None] | None = None) -> None:
         """Hand each item to ``handle`` until one of ``stops`` is set (anything with ``is_set()``:
         the launcher gone, a :class:`zennet.session.StopRequest`), then every item that had
-        already arrived. An exception from ``handle`` (other than SystemExit) ends it at once."""
-        try:
-            while not any(s.is_set() for s in stops):
-                try:
-                    item = self._queue.get(timeout=POLL_S)
-                except queue.Empty:
-                    if idle is not None:
-                        idle()
-                    continue
-                handle(item)
-        except SystemExit:
-            pass
+        already arrived. An exception from ``handle`` ends it at once, nothing more handled."""
+        while not any(s.is_set() for s in stops):
+            try:
+                item = self._queue.get(timeout=POLL_S)
+            except queue.Empty:
+                if idle is not None:
+                    idle()
+                continue
+            handle(item)
         while True:
             try:
                 item = self._queue.get_nowait()
