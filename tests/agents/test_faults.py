@@ -56,15 +56,21 @@ def _running(pid: int) -> bool:
     return state not in "ZX"  # a zombie has exited (its parent, the launcher, is gone)
 
 
-def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design):  # noqa: F811
+def _run_with_killed(tmp_path: Path, design: Path, module: str) -> tuple[Path, dict]:
+    """A 6 s launch whose one ``module`` process (agents.recorder, agents.viewer) is SIGKILLed 2 s
+    into the run; the run directory and its report."""
     run = tmp_path / "run"
-    proc = _launch_process(run, ring_design, "--duration", "6")
+    proc = _launch_process(run, design, "--duration", "6")
     _wait_until_ticking(run, 2.0)
-    recorder = pids_with_args("agents.recorder", str(run))
-    assert len(recorder) == 1
-    os.kill(recorder[0], signal.SIGKILL)
-    out, err = proc.communicate(timeout=120)
-    report = json.loads((run / "report.json").read_text())
+    pids = pids_with_args(module, str(run))
+    assert len(pids) == 1
+    os.kill(pids[0], signal.SIGKILL)
+    proc.communicate(timeout=120)
+    return run, json.loads((run / "report.json").read_text())
+
+
+def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design):  # noqa: F811
+    run, report = _run_with_killed(tmp_path, ring_design, "agents.recorder")
     assert report["checks"]["complete"] and report["checks"]["control_law"] and report["checks"]["fidelity"]
     assert report["launch"]["recorder_exit_code"] == -signal.SIGKILL
     wire = report["wire"]
@@ -75,14 +81,7 @@ def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design)
 
 
 def test_killed_viewer_costs_the_live_view_only(tmp_path, ring_design):  # noqa: F811
-    run = tmp_path / "run"
-    proc = _launch_process(run, ring_design, "--duration", "6")
-    _wait_until_ticking(run, 2.0)
-    viewer = pids_with_args("agents.viewer", str(run))
-    assert len(viewer) == 1
-    os.kill(viewer[0], signal.SIGKILL)
-    out, err = proc.communicate(timeout=120)
-    report = json.loads((run / "report.json").read_text())
+    run, report = _run_with_killed(tmp_path, ring_design, "agents.viewer")
     assert report["verified"], report["checks"]  # the wire log and every check are untouched
     assert report["wire"]["used_but_not_on_wire"] == 0 and not report["wire"]["recovered"]
     assert report["launch"]["viewer_exit_code"] == -signal.SIGKILL and report["launch"]["recorder_exit_code"] == 0
