@@ -5,12 +5,14 @@ longer, to see where the memory levels off); every 30 s one agent,
 chosen at random (seeded), is SIGKILLed and the launcher restarts it (``restart`` option: it
 rejoins and the replay marks the gap). Every 5 s the resident memory of every process of the run
 is sampled from /proc, and every process that ends normally reports its own samples (every 5 s:
-RSS and the C heap in use, see :mod:`agents.memory`). Reported: per process the slope of its RSS
-and of its live C heap (least squares after the first minute of each process's life, KiB per
-minute), whether every agent was still ticking at the end (no deadlock: each agent's last segment
+RSS, the C heap in use and what the C allocator holds for it, see :mod:`agents.memory`).
+Reported: per process the slope of each (least squares after the first minute of each process's
+life, KiB per minute), whether every agent was still ticking at the end (no deadlock: each agent's last segment
 reaches the last tick), and the verification of the run directory (every check but completeness,
-which the kills break on purpose). A flat live heap under a growing RSS is retention by the
-allocator, not a leak; both are printed so that the reader can tell. The verdict ``memory_flat``
+which the kills break on purpose). A flat live heap under a growing RSS is not a leak of the C
+heap: if what the allocator holds grows, it is the allocator's retention; if that is flat too, the
+growth lies outside the C allocator (Python's arenas, first touches, the Rerun bindings' own
+allocator). All three are printed so that the reader can tell. The verdict ``memory_flat``
 judges the RSS slope over the second half of each long-lived process (``FLAT_KIB_PER_MIN``).
 """
 
@@ -154,6 +156,8 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
     slopes = {k: v for k, pts in samples.items() if (v := slope_per_minute(pts)) is not None}
     own_slopes = {k: {"rss": slope_per_minute([(s[0], s[1]) for s in pts]),
                       "heap": slope_per_minute([(s[0], s[2]) for s in pts]),
+                      # what the C allocator holds for that heap (jemalloc's resident bytes)
+                      "held": slope_per_minute([(s[0], s[5]) for s in pts if len(s) > 5]),
                       "py_blocks": slope_per_minute([(s[0], s[3]) for s in pts]),  # Python objects per minute
                       # what each trim handed back (freed since the last one: churn, re-touched later)
                       "released_per_trim": float(np.mean([s[4] for s in pts[1:]])) if len(pts) > 1 else None}
@@ -167,7 +171,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall, "allocator": info.get("allocator"), "rerun": rerun,
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
-        "own_memory_samples": own,  # [s, rss KiB, heap KiB, Python blocks, KiB returned by the trim] per process
+        "own_memory_samples": own,  # [s, rss, heap, Python blocks, returned by the trim, held by the allocator] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
         "memory_late_slope_kib_per_min": late,  # second half of each long-lived process's life
         "flat_threshold_kib_per_min": FLAT_KIB_PER_MIN,
@@ -190,6 +194,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
             f"|.| <= {FLAT_KIB_PER_MIN:g} KiB/min): {result['memory_flat']}; {len(late)} processes, worst "
             f"{worst.split('@')[0]} {late[worst]:+.1f} KiB/min")
     for kind, name, unit in (("rss", "RSS", "KiB/min"), ("heap", "live C heap", "KiB/min"),
+                             ("held", "held by the C allocator", "KiB/min"),
                              ("py_blocks", "Python objects", "blocks/min"),
                              ("released_per_trim", "returned by each trim", "KiB")):
         vals = {k: v[kind] for k, v in own_slopes.items() if v[kind] is not None}

@@ -1,10 +1,17 @@
 """A process's own memory, sampled from inside it: what the soak needs to tell a leak from retention.
 
-Three numbers per sample:
+Four numbers per sample:
 - ``rss_kib``: the resident set (/proc/self/status VmRSS), what the operating system charges;
 - ``heap_kib``: the C heap in use (jemalloc's ``stats.allocated`` where the run's processes use
   jemalloc, else glibc ``mallinfo2``: allocated bytes in every arena plus the mmapped chunks).
   Zenoh's Rust core and numpy allocate here. None where neither is available;
+- ``held_kib``: what the C allocator holds from the system for that heap: jemalloc's
+  ``stats.resident`` (its active pages, its metadata and the freed pages it has not purged yet:
+  an upper bound of its resident pages), or glibc's arenas plus mmapped chunks (the heap's
+  extent: pages inside it that a trim handed back still count). The gap to
+  ``heap_kib`` is the allocator's own overhead and retention; RSS growth beyond ``held_kib`` is
+  memory no C allocator accounts for (Python's object arenas, thread stacks, first touches of
+  pages the allocator already counted, the Rerun bindings' own allocator);
 - ``py_blocks``: Python's allocated object blocks (``sys.getallocatedblocks``).
 
 A live heap that stays flat while the RSS grows is memory the allocator keeps after it was freed
@@ -117,27 +124,41 @@ def allocator() -> str:
     return "jemalloc" if _jemalloc() is not None else "glibc" if _glibc() is not None else "other"
 
 
-def _jemalloc_allocated() -> float | None:
+def _jemalloc_stat(name: str) -> float | None:
+    """One of jemalloc's ``stats.*`` counters in KiB, refreshed first (``epoch``)."""
     mallctl = _jemalloc()
     epoch, size = ctypes.c_uint64(1), ctypes.c_size_t(8)
     if mallctl(b"epoch", None, None, ctypes.byref(epoch), ctypes.sizeof(epoch)) != 0:  # refresh the stats
         return None
-    allocated = ctypes.c_size_t(0)
-    if mallctl(b"stats.allocated", ctypes.byref(allocated), ctypes.byref(size), None, 0) != 0:
+    value = ctypes.c_size_t(0)
+    if mallctl(f"stats.{name}".encode(), ctypes.byref(value), ctypes.byref(size), None, 0) != 0:
         return None
-    return allocated.value / 1024.0
+    return value.value / 1024.0
 
 
 def heap_kib() -> float | None:
     """The C heap in use, KiB: jemalloc's allocated bytes, or glibc's allocated bytes of every
     arena plus mmapped chunks."""
     if _jemalloc() is not None:
-        return _jemalloc_allocated()
+        return _jemalloc_stat("allocated")
     libc = _glibc()
     if libc is None:
         return None
     info = libc.mallinfo2()
     return (info.uordblks + info.hblkhd) / 1024.0
+
+
+def held_kib() -> float | None:
+    """What the C allocator holds for the heap, KiB: jemalloc's ``stats.resident`` (at least the
+    heap in use), or glibc's arena bytes (in use or free, including pages a trim handed back inside
+    them) plus mmapped chunks."""
+    if _jemalloc() is not None:
+        return _jemalloc_stat("resident")
+    libc = _glibc()
+    if libc is None:
+        return None
+    info = libc.mallinfo2()
+    return (info.arena + info.hblkhd) / 1024.0
 
 
 def trim() -> bool:
@@ -155,7 +176,7 @@ class MemoryMonitor:
 
     ``start()``/``stop()`` or a ``with`` block; :meth:`summary` is what goes into the process's report:
     ``{"period_s", "trim", "samples": [[seconds since start, rss_kib, heap_kib, py_blocks,
-    released_kib], ...]}`` (released: what the trim just before that sample gave back).
+    released_kib, held_kib], ...]}`` (released: what the trim just before that sample gave back).
     """
 
     def __init__(self, period: float = 5.0, trim: bool = True) -> None:
@@ -171,7 +192,7 @@ class MemoryMonitor:
             trim()
         rss = rss_kib()
         released = before - rss if self.trim and before is not None and rss is not None else 0.0
-        s = [round(time.monotonic() - self._t0, 3), rss, heap_kib(), sys.getallocatedblocks(), released]
+        s = [round(time.monotonic() - self._t0, 3), rss, heap_kib(), sys.getallocatedblocks(), released, held_kib()]
         self.samples.append(s)
         return s
 

@@ -60,6 +60,8 @@ def test_monitor_samples_on_its_own_thread_until_stopped():
     assert summary["period_s"] == 0.05 and summary["samples"] == mon.samples
     ts = [s[0] for s in summary["samples"]]
     assert ts == sorted(ts) and all(s[1] > 0 and s[3] > 0 and s[4] >= -64 for s in summary["samples"])
+    if memory._glibc() is not None:  # what the allocator holds covers what is in use
+        assert all(s[5] >= s[2] > 0 for s in summary["samples"])
 
 
 def test_allocator_choice_and_environment(monkeypatch):
@@ -84,11 +86,11 @@ from agents import memory
 libc = ctypes.CDLL(None)
 libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
 libc.free.argtypes = [ctypes.c_void_p]
-out = {"allocator": memory.allocator(), "heap0": memory.heap_kib()}
+out = {"allocator": memory.allocator(), "heap0": memory.heap_kib(), "held0": memory.held_kib()}
 block = np.ones(64 * 2**20 // 8)
-out["heap_array"] = memory.heap_kib()
+out["heap_array"], out["held_array"] = memory.heap_kib(), memory.held_kib()
 del block
-out["heap_freed"] = memory.heap_kib()
+out["heap_freed"], out["held_freed"] = memory.heap_kib(), memory.held_kib()
 blocks = [libc.malloc(16384) for _ in range(4096)]  # 64 MiB in 16 KiB blocks, touched
 for b in blocks:
     ctypes.memset(b, 1, 16384)
@@ -96,6 +98,14 @@ out["rss_small"] = memory.rss_kib()
 for b in blocks:
     libc.free(b)
 out["rss_freed"] = memory.rss_kib()  # no trim: jemalloc hands the pages back by itself
+small = [libc.malloc(1024) for _ in range(65536)]  # 64 MiB in 1 KiB blocks (slabs of several blocks)
+for b in small:
+    ctypes.memset(b, 1, 1024)
+out["heap_small"], out["held_small"] = memory.heap_kib(), memory.held_kib()
+for k, b in enumerate(small):  # free 3 of 4: a survivor in every slab keeps it
+    if k % 4:
+        libc.free(b)
+out["heap_sparse"], out["held_sparse"] = memory.heap_kib(), memory.held_kib()
 print(json.dumps(out))
 """
 
@@ -114,4 +124,10 @@ def test_processes_started_with_the_allocator_environment_run_on_jemalloc_and_re
     assert out["allocator"] == "jemalloc"
     assert 63 * 1024 <= out["heap_array"] - out["heap0"] <= 64 * 1024 + 256  # jemalloc's own count
     assert out["heap_freed"] - out["heap0"] < 1024
+    # jemalloc's resident bytes: the touched array while it lives, handed back at once when freed
+    assert out["held0"] >= out["heap0"] and out["held_array"] - out["held0"] >= 63 * 1024
+    assert out["held_freed"] - out["held0"] < 1024
+    # fragmentation: the heap in use falls by 3/4, what jemalloc holds does not (it is not the same number)
+    assert out["heap_small"] - out["heap_sparse"] >= 46 * 1024
+    assert out["held_small"] - out["held_sparse"] < 16 * 1024
     assert out["rss_small"] - out["rss_freed"] >= 56 * 1024  # of the 64 MiB, at once
