@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
 import numpy as np
 from mcap.reader import make_reader
@@ -196,52 +196,75 @@ def _floats(v) -> list[float]:
     return v.tolist() if isinstance(v, np.ndarray) else [float(e) for e in v]
 
 
-def read_messages(path: str | Path) -> tuple[dict[str, str], list[tuple[str, str, dict]], bool]:
-    """(the ``zennet.run`` metadata, [(schema name, topic, message)] in log-time order, recovered).
+class MessageScan:
+    """A layout-1 file's messages one at a time in log-time order, as (log time, schema name,
+    topic, message), without holding the file's messages in memory.
 
-    A finished file is read through its index. A file without a valid end (the writer was killed)
-    is read record by record with the mcap library's stream reader up to the last complete record;
-    ``recovered`` is then True."""
-    meta: dict[str, str] = {}
-    out: list[tuple[int, str, str, dict]] = []
-    try:
-        with open(path, "rb") as f:
-            reader = make_reader(f)
-            for rec in reader.iter_metadata():
-                if rec.name == "zennet.run":
-                    meta = dict(rec.metadata)
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
-                if schema is not None and schema.name in SCHEMAS:
-                    out.append((message.log_time, schema.name, channel.topic, json.loads(message.data)))
-        return meta, [m[1:] for m in out], False
-    except Exception:  # noqa: BLE001 - any damage: fall back to the record-by-record reader
-        pass
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+    A finished file is read through its index, chunk by chunk. A file without a valid end (the
+    writer was killed), or one whose indexed read fails part way, is read record by record with
+    the mcap library's stream reader up to the last complete record, and its messages are sorted
+    (the ones already given are not given again); ``recovered`` is then True. ``metadata`` is the
+    ``zennet.run`` record, once iteration has begun."""
 
-    meta, out = {}, []
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    with open(path, "rb") as f:
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.metadata: dict[str, str] = {}
+        self.recovered = False
+
+    def __iter__(self) -> Iterator[tuple[int, str, str, dict]]:
+        given = 0
         try:
-            for rec in StreamReader(f, emit_chunks=False).records:
-                if isinstance(rec, Metadata) and rec.name == "zennet.run":
-                    meta = dict(rec.metadata)
-                elif isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = (schemas.get(rec.schema_id, ""), rec.topic)
-                elif isinstance(rec, Message) and rec.channel_id in channels:
-                    name, topic = channels[rec.channel_id]
-                    if name in SCHEMAS:
-                        try:
-                            out.append((rec.log_time, name, topic, json.loads(rec.data)))
-                        except ValueError:
-                            break
-        except Exception:  # noqa: BLE001 - the cut: keep every complete record before it
+            with open(self.path, "rb") as f:
+                reader = make_reader(f)
+                for rec in reader.iter_metadata():
+                    if rec.name == "zennet.run":
+                        self.metadata = dict(rec.metadata)
+                for schema, channel, message in reader.iter_messages(log_time_order=True):
+                    if schema is not None and schema.name in SCHEMAS:
+                        item = (message.log_time, schema.name, channel.topic, json.loads(message.data))
+                        given += 1
+                        yield item
+            return
+        except Exception:  # noqa: BLE001 - any damage: fall back to the record-by-record reader
             pass
-    out.sort(key=lambda m: m[0])
-    return meta, [m[1:] for m in out], True
+        self.recovered = True
+        yield from self._stream_records()[given:]
+
+    def _stream_records(self) -> list[tuple[int, str, str, dict]]:
+        from mcap.records import Channel, Message, Metadata, Schema
+        from mcap.stream_reader import StreamReader
+
+        out: list[tuple[int, str, str, dict]] = []
+        schemas: dict[int, str] = {}
+        channels: dict[int, tuple[str, str]] = {}
+        with open(self.path, "rb") as f:
+            try:
+                for rec in StreamReader(f, emit_chunks=False).records:
+                    if isinstance(rec, Metadata) and rec.name == "zennet.run":
+                        self.metadata = dict(rec.metadata)
+                    elif isinstance(rec, Schema):
+                        schemas[rec.id] = rec.name
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = (schemas.get(rec.schema_id, ""), rec.topic)
+                    elif isinstance(rec, Message) and rec.channel_id in channels:
+                        name, topic = channels[rec.channel_id]
+                        if name in SCHEMAS:
+                            try:
+                                out.append((rec.log_time, name, topic, json.loads(rec.data)))
+                            except ValueError:
+                                break
+            except Exception:  # noqa: BLE001 - the cut: keep every complete record before it
+                pass
+        out.sort(key=lambda m: m[0])  # stable: ties in file order, as the indexed read gives them
+        return out
+
+
+def read_messages(path: str | Path) -> tuple[dict[str, str], list[tuple[str, str, dict]], bool]:
+    """(the ``zennet.run`` metadata, [(schema name, topic, message)] in log-time order, recovered):
+    a :class:`MessageScan`, held in a list."""
+    scan = MessageScan(path)
+    messages = [m[1:] for m in scan]
+    return scan.metadata, messages, scan.recovered
 
 
 def read_run(path: str | Path) -> RunRecord:

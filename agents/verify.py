@@ -24,12 +24,14 @@ Checks (all must hold for ``verified``):
 from __future__ import annotations
 
 import json
+from array import array
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from agents.designs import load_design
-from agents.recording import read_agent, read_messages, segment_paths
+from agents.recording import MessageScan, read_agent, segment_paths
 from agents.launch import load_run_scenario
 from designer import graphs, metrics
 from designer.discretize import ZohPlant
@@ -43,7 +45,9 @@ ROUND_OFF = 1e-9
 
 
 def _agent_logs(rundir: Path, n: int) -> dict[int, dict]:
-    """Per agent, its segments' ticks in order (None: files without a complete tick)."""
+    """Per agent, its segments' ticks in order as arrays (None: files without a complete tick).
+    The samples each tick used are not kept (they are most of a log's memory): :func:`_used`
+    reads them again, one agent at a time."""
     out = {}
     for i in range(n):
         got = read_agent(rundir, i)
@@ -54,9 +58,17 @@ def _agent_logs(rundir: Path, n: int) -> dict[int, dict]:
             out[i] = None
             continue
         out[i] = {"t": rec.t[i], "x": rec.x[i], "u": rec.u[i], "z": rec.z[i], "tick": rec.tick[i],
-                  "used": rec.used[i], "recovered": rec.recovered, "segments": parts,
+                  "recovered": rec.recovered, "segments": parts,
                   "row": {int(k): row for row, k in enumerate(rec.tick[i])}}
     return out
+
+
+def _used(rundir: Path, i: int, ticks: int) -> list[list[dict]]:
+    """The samples agent i used at each of its logged ticks (its files read again)."""
+    used = read_agent(rundir, i)[0].used[i]
+    if len(used) != ticks:
+        raise RuntimeError(f"agent-{i}'s files changed during the verification ({ticks} ticks, then {len(used)})")
+    return used
 
 
 def _counters(rundir: Path, i: int) -> dict | None:
@@ -75,19 +87,71 @@ def _counters(rundir: Path, i: int) -> dict | None:
     return merged
 
 
-def wire_log(rundir: Path) -> tuple[dict[tuple[int, int], dict], list[dict], bool] | None:
-    """wire.mcap as {(sender, seq): sample}, its events, recovered; None without a wire log."""
+@dataclass(frozen=True)
+class WireLog:
+    """wire.mcap, compact: per sender its sorted seqs and, row for row, each sample's payload
+    decoded once (its time and values; ``ok`` False where the payload does not decode or has
+    another length than the sender's first). About 40 bytes a sample instead of about 1.1 KB as
+    message dicts, so that long runs verify in far less memory. A seq logged twice keeps its last
+    record."""
+
+    seqs: dict[int, np.ndarray]
+    t: dict[int, np.ndarray]
+    y: dict[int, np.ndarray]
+    ok: dict[int, np.ndarray]
+    latency_ms: np.ndarray  # receive - stamp of every sample, ms
+    events: list[dict]
+    recovered: bool
+
+    @property
+    def samples(self) -> int:
+        return sum(len(v) for v in self.seqs.values())
+
+    def find(self, sender: int, seq: int) -> int | None:
+        """The row of (sender, seq), or None when the wire log does not hold it."""
+        seqs = self.seqs.get(sender)
+        if seqs is None:
+            return None
+        k = int(np.searchsorted(seqs, seq))
+        return k if k < len(seqs) and seqs[k] == seq else None
+
+
+def wire_log(rundir: Path) -> WireLog | None:
+    """wire.mcap as a :class:`WireLog`; None without a wire log."""
     path = rundir / "wire.mcap"
     if not path.exists():
         return None
-    _meta, messages, recovered = read_messages(path)
-    samples, events = {}, []
-    for schema, _topic, doc in messages:
-        if schema == "zennet.WireSample":
-            samples[(doc["sender"], doc["seq"])] = doc
-        elif schema == "zennet.Event":
+    scan = MessageScan(path)  # one message at a time: the log's message dicts are never all held
+    cols: dict[int, tuple[array, array, array, list]] = {}  # sender -> seq, t, latency, payload values
+    events = []
+    for _log_time, schema, _topic, doc in scan:
+        if schema == "zennet.Event":
             events.append(doc)
-    return samples, events, recovered
+        elif schema == "zennet.WireSample":
+            seq, t, latency, ys = cols.setdefault(doc["sender"], (array("q"), array("d"), array("d"), []))
+            try:
+                got = codec.decode(doc["payload"].encode())
+            except codec.CodecError:
+                got = None
+            seq.append(doc["seq"])
+            t.append(got.t if got else np.nan)
+            latency.append(1e3 * (doc["receive"] - doc["stamp"]))
+            ys.append(got.y if got else None)
+    out: dict[str, dict[int, np.ndarray]] = {"seqs": {}, "t": {}, "y": {}, "ok": {}, "latency": {}}
+    for sender, (seq, t, latency, ys) in cols.items():
+        seq_a = np.frombuffer(seq, dtype=np.int64)
+        _, first = np.unique(seq_a[::-1], return_index=True)  # np.unique sorts by seq
+        keep = len(seq_a) - 1 - first  # of each seq its last record
+        dim = next((len(v) for v in ys if v is not None), 0)
+        y, ok = np.full((len(keep), dim), np.nan), np.zeros(len(keep), bool)
+        for r, k in enumerate(keep):
+            if ys[k] is not None and len(ys[k]) == dim:
+                y[r], ok[r] = ys[k], True
+        out["seqs"][sender], out["y"][sender], out["ok"][sender] = seq_a[keep], y, ok
+        out["t"][sender] = np.frombuffer(t, dtype=float)[keep]
+        out["latency"][sender] = np.frombuffer(latency, dtype=float)[keep]
+    lat = np.concatenate(list(out["latency"].values())) if cols else np.zeros(0)
+    return WireLog(out["seqs"], out["t"], out["y"], out["ok"], lat, events, scan.recovered)
 
 
 def died_unrecorded(log: dict | None, wire_seqs: list[int], lost_times: list[float], seq: int,
@@ -117,20 +181,16 @@ def verify(rundir: Path) -> dict:
     c = scenario.agent.C
     f1_out, g_out = output_law(law, c)
     n = scenario.graph.n
+    wire = wire_log(rundir)
     all_logs = _agent_logs(rundir, n)
     logs = {i: log for i, log in all_logs.items() if log is not None}
-    wire = wire_log(rundir)
-    wire_samples = wire[0] if wire else {}
-    wire_seqs: dict[int, list[int]] = {}
-    for sender, seq in sorted(wire_samples):
-        wire_seqs.setdefault(sender, []).append(seq)
     lost_times: dict[int, list[float]] = {}
-    for e in (wire[1] if wire else []):
+    for e in (wire.events if wire else []):
         if e["kind"] == "lost":
             lost_times.setdefault(e["agent"], []).append(e["t"])
     in_no_log: dict[int, set] = {}  # sender -> seqs sent as its process was killed, used, on no record
     plant = ZohPlant(scenario.agent.A, scenario.agent.B)
-    du_max, dx_max, errors, early, stale = 0.0, 0.0, [], 0, 0
+    du_max, dx_max, errors, early, stale = 0.0, 0.0, array("d"), 0, 0
     missing = [i for i in range(n) if i not in logs]
     integrity_bad, not_in_wire, wire_only = 0, 0, {}
     interpolated = scenario.delay.interpolation == "linear"
@@ -142,7 +202,8 @@ def verify(rundir: Path) -> dict:
     beyond_max = None
     for i, log in logs.items():
         offset = np.zeros(scenario.agent.B.shape[1]) if law.offsets is None else np.asarray(law.offsets[i])
-        t, x, u, used = log["t"], log["x"], log["u"], log["used"]
+        t, x, u = log["t"], log["x"], log["u"]
+        used = _used(rundir, i, len(t))
         for k in range(len(t)):
             z = np.zeros(c.shape[0])
             own_d = None
@@ -174,17 +235,16 @@ def verify(rundir: Path) -> dict:
                         ok = np.array_equal(c @ sender["x"][row], np.asarray(s["value"]))
                     integrity_bad += not ok
                 if s["sender"] != i and wire is not None:
-                    w = wire_samples.get((s["sender"], seq))
+                    j = s["sender"]
+                    w = wire.find(j, seq)
                     if w is None and not in_sender and died_unrecorded(
-                            sender, wire_seqs.get(s["sender"], []), lost_times.get(s["sender"], []), seq,
-                            s["sample_time"]):
-                        in_no_log.setdefault(s["sender"], set()).add(seq)
+                            sender, wire.seqs.get(j, ()), lost_times.get(j, []), seq, s["sample_time"]):
+                        in_no_log.setdefault(j, set()).add(seq)
                     elif w is None:
                         not_in_wire += 1
                     else:
-                        got = codec.decode(w["payload"].encode())
-                        integrity_bad += got.t != s["sample_time"] or (
-                            not interpolated and list(got.y) != list(s["value"]))
+                        integrity_bad += not wire.ok[j][w] or wire.t[j][w] != s["sample_time"] or (
+                            not interpolated and not np.array_equal(wire.y[j][w], s["value"]))
                         if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
                             wire_only.setdefault(s["sender"], set()).add(seq)
                 elif not in_sender:
@@ -227,7 +287,7 @@ def verify(rundir: Path) -> dict:
                 "samples_used_but_in_no_log": len(in_no_log.get(i, ())),
                 "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
             }
-    err = np.array(errors) * 1e3 if errors else np.zeros(1)
+    err = np.frombuffer(errors, dtype=float) * 1e3 if errors else np.zeros(1)
     complete = not losses
     # 5. fidelity against the reference simulator (same scenario, same delay schedule)
     dev = None
@@ -250,7 +310,7 @@ def verify(rundir: Path) -> dict:
         summary = metrics.summary(tt, xx, uu, scenario.design.Q1, scenario.design.Q2, scenario.design.R,
                                   scenario.graph.laplacian, pos, None if targets is None else targets[:, pos])
     u_scale = max([1.0] + [float(np.max(np.abs(log["u"]))) for log in logs.values()])
-    latency = np.array([1e3 * (w["receive"] - w["stamp"]) for w in wire_samples.values()]) if wire_samples else None
+    latency = wire.latency_ms if wire is not None and len(wire.latency_ms) else None
     checks = {
         "control_law": bool(logs) and du_max <= 1e-9 * u_scale,
         "plant": dx_max <= 1e-9,
@@ -272,9 +332,9 @@ def verify(rundir: Path) -> dict:
         "missing_reads": sum(link.get("missing", 0) for cnt in counters.values()
                              for link in cnt.get("links", {}).values()),
         "wire": None if wire is None else {
-            "samples": len(wire_samples), "used_but_not_on_wire": not_in_wire, "recovered": wire[2],
+            "samples": wire.samples, "used_but_not_on_wire": not_in_wire, "recovered": wire.recovered,
             "used_in_no_log": {str(j): sorted(q) for j, q in sorted(in_no_log.items())},
-            "events": wire[1],
+            "events": wire.events,
             "latency_ms": None if latency is None else {"p50": float(np.percentile(latency, 50)),
                                                         "p99": float(np.percentile(latency, 99)),
                                                         "max": float(latency.max())}},

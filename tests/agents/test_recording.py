@@ -108,3 +108,26 @@ def test_sigterm_in_the_middle_of_writing_ends_between_two_ticks_with_a_finished
         ticks = json.loads(path.with_name(path.name + ".json").read_text())["ticks"]
         rec = read_run(path)
         assert not rec.recovered and len(rec.t[0]) == ticks > 100
+
+
+def test_a_finished_file_with_a_damaged_chunk_gives_each_message_once_up_to_the_damage(tmp_path):
+    """The indexed read gives messages until it meets the damaged chunk; the record-by-record
+    reader then takes over and gives only what the indexed read had not given yet."""
+    from agents.recording import MessageScan
+
+    xs = _write(tmp_path / "a.mcap", 3000)
+    data = bytearray((tmp_path / "a.mcap").read_bytes())
+    with open(tmp_path / "a.mcap", "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    bad = chunks[len(chunks) // 2]
+    before = sum((c.message_end_time - c.message_start_time) // 5_000_000 + 1 for c in chunks
+                 if c.chunk_start_offset < bad.chunk_start_offset)
+    mid = bad.chunk_start_offset + bad.chunk_length // 2
+    data[mid:mid + 64] = bytes(64)  # zeros in the middle of its compressed records
+    (tmp_path / "b.mcap").write_bytes(bytes(data))
+    scan = MessageScan(tmp_path / "b.mcap")
+    ticks = [doc["tick"] for _, schema, _, doc in scan if schema == "zennet.AgentTick"]
+    assert scan.recovered and scan.metadata["kind"] == "live"
+    assert ticks == list(range(before))  # in order, none twice, all of them up to the damage
+    rec = read_run(tmp_path / "b.mcap")
+    np.testing.assert_array_equal(rec.x[0], np.array(xs[:before]))

@@ -37,3 +37,33 @@ def test_a_restart_bounds_the_death_window():
     assert died_unrecorded(own, wire, lost, 511, 2.555)
     assert not died_unrecorded(own, wire, lost, 750, 3.75)  # the restarted process is alive
     assert not died_unrecorded(own, [*range(511), 600, *range(700, 800)], lost, 511, 2.555)  # 600 on record
+
+
+def test_the_wire_log_is_read_compact_with_the_last_record_of_a_seq_and_bad_payloads_marked(tmp_path):
+    from agents.recording import EVENTS_TOPIC, McapFile, wire_topic
+    from agents.verify import wire_log
+    from zennet import codec
+
+    topics = {wire_topic(0): "zennet.WireSample", wire_topic(1): "zennet.WireSample", EVENTS_TOPIC: "zennet.Event"}
+    wire = McapFile(tmp_path / "wire.mcap", "wire", "r1", [0, 1], topics)
+    rng = np.random.default_rng(3)
+    sent = {}  # (sender, seq) -> the (t, y, latency) of its last record
+    for k, (sender, seq) in enumerate([(0, 5), (1, 0), (0, 3), (0, 4), (1, 1), (0, 3)]):  # (0, 3) twice
+        t, y, stamp, receive = 0.01 * seq, tuple(rng.normal(size=2)), 0.01 * k, 0.01 * k + 0.002 * (k + 1)
+        data = codec.encode(codec.Sample("r1", sender, seq, t, seq, y, stamp)).decode()
+        wire.write(wire_topic(sender), {"key": "k", "sender": sender, "seq": seq, "t": t, "stamp": stamp,
+                                        "receive": receive, "payload": data}, receive)
+        sent[(sender, seq)] = (t, y, 1e3 * (receive - stamp))
+    wire.write(wire_topic(1), {"key": "k", "sender": 1, "seq": 2, "t": 0.02, "stamp": 0.1, "receive": 0.1,
+                               "payload": "not a sample"}, 0.1)
+    wire.write(EVENTS_TOPIC, {"kind": "lost", "agent": 0, "t": 0.05}, 0.11)
+    wire.close()
+    log = wire_log(tmp_path)
+    assert log.samples == 6 and log.events == [{"kind": "lost", "agent": 0, "t": 0.05}] and not log.recovered
+    assert list(log.seqs[0]) == [3, 4, 5] and list(log.seqs[1]) == [0, 1, 2]
+    for (sender, seq), (t, y, _lat) in sent.items():
+        row = log.find(sender, seq)
+        assert log.ok[sender][row] and log.t[sender][row] == t and tuple(log.y[sender][row]) == y  # bit for bit
+    assert log.find(0, 6) is None and log.find(2, 0) is None
+    assert not log.ok[1][log.find(1, 2)]  # a payload that does not decode: on record, and marked
+    assert sorted(log.latency_ms) == sorted([v[2] for v in sent.values()] + [0.0])
