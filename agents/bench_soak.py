@@ -170,7 +170,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
         "kills": kills, "restarts": info.get("restarts", []), "wall_s": wall, "allocator": info.get("allocator"), "rerun": rerun,
         "memory_slope_kib_per_min": slopes, "rss_end_kib": rss_end,
-        "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS and live C heap
+        "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS, live C heap, held
         "own_memory_samples": own,  # [s, rss, heap, Python blocks, returned by the trim, held by the allocator] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
         "memory_late_slope_kib_per_min": late,  # second half of each long-lived process's life
