@@ -52,20 +52,24 @@ def test_thesis_ring_converges_and_verifies(ring_run):
 
 
 def test_wire_log_holds_every_sample_as_sent(ring_run):
+    from agents.recording import MessageScan
     from agents.verify import wire_log
     from zennet import codec
 
     run, _ = ring_run
-    samples, events, recovered = wire_log(run)
-    assert not recovered and len(samples) == 5 * (7 * 200 + 1)
+    log = wire_log(run)
+    assert not log.recovered and log.samples == 5 * (7 * 200 + 1) and (log.latency_ms >= 0).all()
+    raw = {(d["sender"], d["seq"]): d for _, schema, _, d in MessageScan(run / "wire.mcap")
+           if schema == "zennet.WireSample" and d["seq"] in (0, 700, 1400)}
     for i in range(5):
         rec = read_run(run / f"agent-{i}.mcap")
         for k in (0, 700, 1400):
-            w = samples[(i, k)]
+            w, row = raw[(i, k)], log.find(i, k)
             s = codec.decode(w["payload"].encode())
             assert s.t == rec.t[i][k] and list(s.y) == rec.x[i][k].tolist()  # C = I: y is the state
             assert w["receive"] >= w["stamp"] >= s.t  # received after sent after sampled
-    kinds = [(e["agent"], e["kind"]) for e in events]
+            assert log.ok[i][row] and log.t[i][row] == s.t and log.y[i][row].tolist() == list(s.y)  # as decoded
+    kinds = [(e["agent"], e["kind"]) for e in log.events]
     assert sorted(a for a, k in kinds if k == "alive") == list(range(5))
     assert sorted(a for a, k in kinds if k == "finished") == list(range(5)) and all(k != "lost" for _, k in kinds)
     report = json.loads((run / "report.json").read_text())
