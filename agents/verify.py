@@ -27,6 +27,7 @@ import json
 from array import array
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -154,7 +155,7 @@ def wire_log(rundir: Path) -> WireLog | None:
     return WireLog(out["seqs"], out["t"], out["y"], out["ok"], lat, events, scan.recovered)
 
 
-def died_unrecorded(log: dict | None, wire_seqs: list[int], lost_times: list[float], seq: int,
+def died_unrecorded(log: dict | None, wire_seqs: Sequence[int] | np.ndarray, lost_times: list[float], seq: int,
                     sample_time: float) -> bool:
     """Whether an unrecorded sample (sender's ``seq``) was sent by a process of its sender as it was
     killed: the sender's file was cut (``recovered``), no seq after ``seq`` is on record until the
