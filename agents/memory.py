@@ -136,29 +136,28 @@ def _jemalloc_stat(name: str) -> float | None:
     return value.value / 1024.0
 
 
-def heap_kib() -> float | None:
-    """The C heap in use, KiB: jemalloc's allocated bytes, or glibc's allocated bytes of every
-    arena plus mmapped chunks."""
+def _allocator_kib(jemalloc_stat: str, glibc_bytes) -> float | None:
+    """A counter of this process's C allocator in KiB: jemalloc's ``stats.<jemalloc_stat>``, or
+    ``glibc_bytes(mallinfo2())`` under glibc; None under neither."""
     if _jemalloc() is not None:
-        return _jemalloc_stat("allocated")
+        return _jemalloc_stat(jemalloc_stat)
     libc = _glibc()
     if libc is None:
         return None
-    info = libc.mallinfo2()
-    return (info.uordblks + info.hblkhd) / 1024.0
+    return glibc_bytes(libc.mallinfo2()) / 1024.0
+
+
+def heap_kib() -> float | None:
+    """The C heap in use, KiB: jemalloc's allocated bytes, or glibc's allocated bytes of every
+    arena plus mmapped chunks."""
+    return _allocator_kib("allocated", lambda info: info.uordblks + info.hblkhd)
 
 
 def held_kib() -> float | None:
     """What the C allocator holds for the heap, KiB: jemalloc's ``stats.resident`` (at least the
     heap in use), or glibc's arena bytes (in use or free, including pages a trim handed back inside
     them) plus mmapped chunks."""
-    if _jemalloc() is not None:
-        return _jemalloc_stat("resident")
-    libc = _glibc()
-    if libc is None:
-        return None
-    info = libc.mallinfo2()
-    return (info.arena + info.hblkhd) / 1024.0
+    return _allocator_kib("resident", lambda info: info.arena + info.hblkhd)
 
 
 def trim() -> bool:
