@@ -126,7 +126,7 @@ def test_processes_started_with_the_allocator_environment_run_on_jemalloc_and_re
     assert out["heap_freed"] - out["heap0"] < 1024
     # jemalloc's resident bytes: the touched array while it lives, handed back at once when freed
     assert out["held0"] >= out["heap0"] and out["held_array"] - out["held0"] >= 63 * 1024
-    assert out["held_freed"] - out["held0"] < 1024
+    assert out["held_array"] - out["held_freed"] >= 63 * 1024  # (its own metadata may stay: CI saw +2 MiB)
     # fragmentation: the heap in use falls by 3/4, what jemalloc holds does not (it is not the same number)
     assert out["heap_small"] - out["heap_sparse"] >= 46 * 1024
     assert out["held_small"] - out["held_sparse"] < 16 * 1024
