@@ -1,6 +1,6 @@
 """One agent process of a live run: plant + delayed control law + soft real-time loop + MCAP.
 
-    python -m agents.agent --rundir RUN --id I --port P --seed-port S --run-id R
+    python -m agents.agent --rundir RUN --id I [--port P] --seed-port S --run-id R
 
 Reads RUN/scenario.toml and RUN/design.json, joins the run's Zenoh mesh, announces itself
 (liveliness) once it has estimated its clock's offset from the launcher's reference clock, waits for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute
@@ -59,7 +59,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m agents.agent")
     p.add_argument("--rundir", required=True)
     p.add_argument("--id", type=int, required=True)
-    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--port", type=int, default=0,
+                       help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--start-timeout", type=float, default=60.0)

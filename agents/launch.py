@@ -118,7 +118,7 @@ def _start_agent(rundir: Path, i: int, segment: int, seed_port: int, run_id: str
                  opts: LaunchOptions) -> subprocess.Popen:
     from agents.recording import segment_name
 
-    return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i), "--port", str(free_port()),
+    return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i),
                    "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
                    "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
                   rundir / segment_name(i, segment, "log"), opts.env)
@@ -244,10 +244,10 @@ def _start_listeners(rundir: Path, seed_port: int, run_id: str, opts: LaunchOpti
     """The recorder (wire.mcap) and, unless ``--rerun off``, the viewer (the live Rerun view, on
     :func:`rerun_view.sdk_env`), by name."""
     common = ["--rundir", str(rundir), "--seed-port", str(seed_port), "--run-id", run_id]
-    out = {"recorder": _spawn(["agents.recorder", "--port", str(free_port()), *common], rundir / "recorder.log",
+    out = {"recorder": _spawn(["agents.recorder", *common], rundir / "recorder.log",
                               opts.env)}
     if rerun_view.parse_mode(opts.rerun).kind != "off":
-        out["viewer"] = _spawn(["agents.viewer", "--port", str(free_port()), *common, "--rerun", opts.rerun],
+        out["viewer"] = _spawn(["agents.viewer", *common, "--rerun", opts.rerun],
                                rundir / "viewer.log", {**rerun_view.sdk_env(), **opts.env})
     return out
 

@@ -1,6 +1,6 @@
 """The run's recorder process: the wire view (``wire.mcap``).
 
-    python -m agents.recorder --rundir RUN --port P --seed-port S --run-id R
+    python -m agents.recorder --rundir RUN [--port P] --seed-port S --run-id R
 
 It subscribes to every output sample of the run and writes each one as received (its payload
 bytes, the sender's stamp = publish time, the receive time on its own run clock) to wire.mcap,

@@ -1,7 +1,7 @@
 """The run's live view process: the agents' telemetry to Rerun (``run.rrd``, and a viewer with
 ``spawn`` or ``connect=URL``).
 
-    python -m agents.viewer --rundir RUN --port P --seed-port S --run-id R [--rerun MODE]
+    python -m agents.viewer --rundir RUN [--port P] --seed-port S --run-id R [--rerun MODE]
 
 Every agent publishes decimated telemetry (position, input, delay ages, about 50 Hz) that no
 control law reads; this process sends it to Rerun as columns (:class:`agents.rerun_view.LiveColumns`)

@@ -2,7 +2,7 @@
 delay lines, as an agent will, recording latency and the applied delay error. Tests and
 ``zennet bench network`` start several of them on loopback.
 
-    python -m zennet.probe --run R --id 0 --port P --seed-port S --neighbours 1,2 \\
+    python -m zennet.probe --run R --id 0 [--port P] --seed-port S --neighbours 1,2 \\
         --rate 200 --duration 3 --t0 T0 --tau 0.1 --out probe-0.json
 
 ``--t0`` is the start on CLOCK_MONOTONIC, shared by every process on one machine. The JSON written
@@ -31,7 +31,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m zennet.probe")
     p.add_argument("--run", required=True)
     p.add_argument("--id", type=int, required=True)
-    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--port", type=int, default=0,
+                       help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--neighbours", default="")
     p.add_argument("--rate", type=float, default=200.0)
@@ -143,8 +144,8 @@ def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 20
     from zennet.session import free_port
 
     workdir.mkdir(parents=True, exist_ok=True)
-    ports = {i: free_port() for i in neighbours}
-    seed = ports[min(ports)]
+    seed = free_port()  # the lowest id listens there; the others on any free port
+    ports = {i: seed if i == min(neighbours) else 0 for i in neighbours}
     t0 = time.monotonic() + start_delay + 0.15 * len(neighbours)
     procs = {}
     for i, nb in sorted(neighbours.items(), key=lambda kv: (join or {}).get(kv[0], -1.0)):

@@ -41,8 +41,12 @@ class NetworkConfig:
             raise ValueError(f"network mode must be one of {', '.join(MODES)}, got {self.mode!r}")
 
 
-def loopback(port: int, seed_port: int | None = None) -> NetworkConfig:
-    """The embedded default: listen on 127.0.0.1:port, connect to the seed on 127.0.0.1:seed_port."""
+def loopback(port: int = 0, seed_port: int | None = None) -> NetworkConfig:
+    """The embedded default: listen on 127.0.0.1:port, connect to the seed on 127.0.0.1:seed_port.
+
+    ``port`` 0 (every process but the seed): the kernel picks a free port when Zenoh binds, and
+    gossip advertises the bound one. A port picked beforehand (:func:`free_port`) can be taken in
+    between, by another socket or an outgoing connection's ephemeral port ("Address already in use")."""
     connect = () if seed_port is None or seed_port == port else (f"tcp/127.0.0.1:{seed_port}",)
     return NetworkConfig("peer", (f"tcp/127.0.0.1:{port}",), connect)
 
@@ -121,7 +125,8 @@ class StopRequest:
 
 
 def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
+    """A TCP port on 127.0.0.1 that is free right now, for the seed a process binds at once; others
+    listen on port 0 instead (see :func:`loopback`)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]

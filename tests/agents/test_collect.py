@@ -13,8 +13,8 @@ from zennet.session import free_port, loopback, open_session
 
 @pytest.fixture
 def two_sessions():
-    a_port, b_port = free_port(), free_port()
-    with open_session(loopback(a_port)) as a, open_session(loopback(b_port, a_port)) as b:
+    a_port = free_port()
+    with open_session(loopback(a_port)) as a, open_session(loopback(0, a_port)) as b:
         time.sleep(0.5)  # the peers find each other
         yield a, b
 

@@ -114,10 +114,10 @@ def test_offset_over_a_zenoh_queryable():
     from zennet.clock import measure_offset, serve_clock
     from zennet.session import free_port, loopback, open_session
 
-    a_port, b_port = free_port(), free_port()
+    a_port = free_port()
     reference = RunClock(t0=time.monotonic() - 50.0)  # the launcher's run clock reads 50 s
     local = RunClock(t0=time.monotonic())  # an agent whose own clock reads 0
-    with open_session(loopback(a_port)) as a, open_session(loopback(b_port, a_port)) as b:
+    with open_session(loopback(a_port)) as a, open_session(loopback(0, a_port)) as b:
         q = serve_clock(a, "c", reference)
         time.sleep(0.5)
         est = measure_offset(b, "c", local)

@@ -102,8 +102,6 @@ print(n)
 
 
 def test_garbage_on_the_keys_is_counted_and_dropped(tmp_path):
-    from zennet.session import free_port
-
     neighbours = {0: [1], 1: [0]}
     # the garbage publisher joins the mesh through probe 0's port once the probes run
     import threading
@@ -116,8 +114,9 @@ def test_garbage_on_the_keys_is_counted_and_dropped(tmp_path):
     th = threading.Thread(target=probes)
     th.start()
     time.sleep(2.5)
-    ports = sorted(p for p in _probe_ports())
-    proc = subprocess.run([sys.executable, "-c", GARBAGE, "g", str(free_port()), str(ports[0]),
+    seeds = set(_probe_seed_ports())
+    assert len(seeds) == 1, seeds
+    proc = subprocess.run([sys.executable, "-c", GARBAGE, "g", "0", str(seeds.pop()),
                            repr(time.monotonic() + 2.0)], capture_output=True, text=True, timeout=30)
     th.join()
     assert proc.returncode == 0, proc.stderr
@@ -126,12 +125,12 @@ def test_garbage_on_the_keys_is_counted_and_dropped(tmp_path):
     check_complete(result, neighbours)  # the real samples still all arrived
 
 
-def _probe_ports():
-    out = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+def _probe_seed_ports():
+    out = subprocess.run(["ps", "-ww", "-eo", "args"], capture_output=True, text=True).stdout
     for line in out.splitlines():
         if "zennet.probe" in line and "--run g" in line:
             parts = line.split()
-            yield int(parts[parts.index("--port") + 1])
+            yield int(parts[parts.index("--seed-port") + 1])
 
 
 def test_probe_exits_within_a_second_of_sigterm(tmp_path):
