@@ -24,7 +24,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Callable
 
-import cvxpy as cp
+from designer import cvx as cp
 import numpy as np
 from scipy.optimize import minimize
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
-import cvxpy as cp
+from designer import cvx as cp
 import numpy as np
 
 from designer.lmi import LmiCheck, StrictLmiSystem, sym_bmat

@@ -27,7 +27,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
-import cvxpy as cp
+from designer import cvx as cp
 import numpy as np
 
 from designer.lmi import SOLVER, SOLVER_OPTIONS, sym_bmat

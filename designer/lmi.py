@@ -25,7 +25,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
-import cvxpy as cp
+from designer import cvx as cp
 import numpy as np
 
 SOLVER = "CLARABEL"

@@ -177,7 +177,10 @@ def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):  # 
 
 def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(tmp_path, ring_design):  # noqa: F811
     run = tmp_path / "run"
-    proc = _launch_process(run, ring_design, "--duration", "10", "--restart-dead")
+    # 14 s: the restarted process takes its start-up again (imports, clock, t0: 5-6 s measured on a
+    # loaded 2-core machine) before it rejoins, and the neighbours must use it for a while after
+    duration = 14
+    proc = _launch_process(run, ring_design, "--duration", str(duration), "--restart-dead")
     _wait_until_ticking(run, 2.5)
     victim = pids_with_args("agents.agent", str(run), "--id 2 ")
     assert len(victim) == 1
@@ -190,7 +193,7 @@ def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(t
     (gap,) = report["gaps"]
     assert gap["agent"] == 2 and gap["ticks_missing"] > 0 and gap["to_t"] > gap["from_t"]
     loss = report["losses"]["2"]
-    expected = 10 * 200 + 1
+    expected = duration * 200 + 1
     assert loss["ticks_logged"] + gap["ticks_missing"] == expected  # every tick is logged or in the gap
     assert loss["segments"] == 2 and set(report["losses"]) == {"2"}
     # its neighbours held it (stale) during the gap, then used its new samples again
