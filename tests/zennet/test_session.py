@@ -19,3 +19,28 @@ def test_a_stop_request_takes_the_signal_as_a_flag_and_restores_the_old_handlers
     finally:
         stop.restore()
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_peers_on_port_0_find_each_other_through_the_seed_and_keep_talking_without_it():
+    """Peers that listen on port 0 (the kernel's pick, at bind) are reachable: gossip advertises
+    the bound port, so two of them connect directly and go on after the seed has gone."""
+    import time
+
+    from zennet.session import free_port, loopback, open_session
+
+    seed = free_port()
+    got = []
+    with open_session(loopback(seed, seed)) as s0, open_session(loopback(0, seed)) as a, \
+            open_session(loopback(0, seed)) as b:
+        sub = b.declare_subscriber("zennet/port0/y", lambda s: got.append(s.payload.to_bytes()))
+        deadline = time.monotonic() + 10
+        while a.info.zid() not in set(b.info.peers_zid()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert a.info.zid() in set(b.info.peers_zid())  # a direct link, not only through the seed
+        s0.close()
+        time.sleep(0.3)
+        a.put("zennet/port0/y", b"after the seed")
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+    assert got == [b"after the seed"]
