@@ -263,11 +263,13 @@ def main(argv=None) -> int:
 def _resume_point(rundir: Path, i: int, segment: int, x0: np.ndarray, now: float, period: float,
                   phase: float) -> tuple[np.ndarray, int]:
     """The last state recorded by this agent's earlier processes (recovered if they were killed),
-    and the first tick still ahead (half a second of margin for start-up)."""
-    from agents.recording import read_agent
+    and the first tick still ahead (half a second of margin for start-up). Only the newest
+    file's last chunks are read (:func:`agents.recording.last_tick`): decoding every earlier tick
+    took tens of seconds in the soak, under load, and the gap grew by as much."""
+    from agents.recording import last_tick
 
-    got = read_agent(rundir, i)
-    x = x0 if got is None or i not in got[0].x else got[0].x[i][-1].copy()
+    doc = last_tick(rundir, i)
+    x = x0 if doc is None else np.asarray(doc["x"], float)
     return x, int(np.ceil((now + 0.5 - phase) / period))
 
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 from mcap.reader import make_reader
 
-from agents.recording import CHUNK_SIZE, McapRecorder, read_run
+from agents.recording import CHUNK_SIZE, McapRecorder, last_tick, read_run
 
 
 def _write(path, ticks: int) -> list[np.ndarray]:
@@ -131,3 +131,21 @@ def test_a_finished_file_with_a_damaged_chunk_gives_each_message_once_up_to_the_
     assert ticks == list(range(before))  # in order, none twice, all of them up to the damage
     rec = read_run(tmp_path / "b.mcap")
     np.testing.assert_array_equal(rec.x[0], np.array(xs[:before]))
+
+
+def test_last_tick_is_the_full_readers_last_tick_of_the_newest_segment_with_one(tmp_path):
+    """What a restarted agent resumes from, against read_run of the same bytes: a finished file,
+    files cut by a kill at two places, a newer segment cut before its first chunk, no file."""
+    xs = _write(tmp_path / "agent-0.mcap", 3000)
+    data = (tmp_path / "agent-0.mcap").read_bytes()
+    assert last_tick(tmp_path, 0)["tick"] == 2999 and last_tick(tmp_path, 0)["x"] == xs[-1].tolist()
+    for frac in (0.3, 0.77):
+        (tmp_path / "agent-0.mcap").write_bytes(data[: int(len(data) * frac)])
+        full = read_run(tmp_path / "agent-0.mcap")
+        got = last_tick(tmp_path, 0)
+        assert full.recovered and got["tick"] == len(full.t[0]) - 1 < 2999
+        assert got["x"] == full.x[0][-1].tolist() and got["t"] == full.t[0][-1]
+    _write(tmp_path / "agent-0.r1.mcap", 50)  # its process was killed before a chunk was written
+    (tmp_path / "agent-0.r1.mcap").write_bytes((tmp_path / "agent-0.r1.mcap").read_bytes()[:600])
+    assert last_tick(tmp_path, 0)["tick"] == got["tick"]  # the segment before it
+    assert last_tick(tmp_path, 1) is None
