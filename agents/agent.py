@@ -60,7 +60,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--rundir", required=True)
     p.add_argument("--id", type=int, required=True)
     p.add_argument("--port", type=int, default=0,
-                       help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
+                   help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--start-timeout", type=float, default=60.0)

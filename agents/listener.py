@@ -26,7 +26,7 @@ def parse_args(prog: str, argv=None, rerun_default: str | None = None) -> argpar
     p = argparse.ArgumentParser(prog=prog)
     p.add_argument("--rundir", required=True)
     p.add_argument("--port", type=int, default=0,
-                       help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
+                   help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
     p.add_argument("--seed-port", type=int, required=True)
     p.add_argument("--run-id", required=True)
     if rerun_default is not None:
