@@ -83,7 +83,21 @@ def _all_links(report_dir: Path) -> dict:
             for j, link in json.loads((report_dir / f"agent-{i}.json").read_text())["links"].items()}
 
 
+#: a run in which more than this share of the agents' ticks woke over half a period late did not
+#: keep soft real time: a sample published that late is late however well the delay line works
+LATE_TICK_SHARE_MAX = 0.10
+
+
+def _late_tick_share(report_dir: Path) -> float:
+    docs = [json.loads((report_dir / f"agent-{i}.json").read_text()) for i in range(5)]
+    return sum(d["late_ticks"] for d in docs) / sum(d["ticks"] for d in docs)
+
+
 def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
+    """Judged only on a run that kept real time: on a 2-core machine too slow for 5 agents at
+    200 Hz beside the router and the delay relay (2026-12-16: 34 to 91 % of the ticks late, with
+    this session's code and the one before alike), the samples were late at their source, and
+    the test skips, saying so."""
     h = hosts
     # 40 ms each way (symmetric: the clock estimate stays unbiased); host b's clients reach each other
     # through the router, twice across the link: 80 ms, still well below tau = 140 ms
@@ -92,12 +106,17 @@ def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
         with delayed_link_b(h, 40) as (endpoint, how):
             report = split_run(h, design, work, f"mh40{attempt}", b_endpoint=endpoint)
         links = _all_links(work / "a")
+        share = _late_tick_share(work / "a")
         # a late sample between agents 0 and 1 (host a, no delay, 140 ms to spare) means the whole
         # machine stalled (seen once in CI: 7 and 11 late there, latency max 191 ms): run once more.
         # Late samples only on the delayed links fail at once, as does a second stall.
-        if links[(0, 1)]["late"] == 0 and links[(1, 0)]["late"] == 0:
+        if share <= LATE_TICK_SHARE_MAX and links[(0, 1)]["late"] == 0 and links[(1, 0)]["late"] == 0:
             break
-        report_line(f"{how}: the {attempt} run stalled (late samples on host a's undelayed link)")
+        report_line(f"{how}: the {attempt} run stalled (late samples on host a's undelayed link, or "
+                    f"{share:.0%} of the ticks late)")
+    if share > LATE_TICK_SHARE_MAX:
+        pytest.skip(f"this machine did not keep real time in two runs ({share:.0%} of the agents' ticks late, "
+                    f"limit {LATE_TICK_SHARE_MAX:.0%}): the delay line's exactness cannot be judged here")
     latency = report["wire"]["latency_ms"]
     assert latency["p50"] > 35  # the recorder (host a) sees b's samples 40 ms late ... (a's: ~0)
     assert all(link["late"] == 0 for link in links.values())  # ... but 40 and 80 ms < tau = 140 ms
