@@ -41,7 +41,8 @@ from zennet import codec, delay_models, keys
 from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
-from zennet.session import StopRequest, declare_reliable_publisher, install_signal_handlers, open_session
+from zennet.session import (StopRequest, add_port_arguments, declare_reliable_publisher, install_signal_handlers,
+                            open_session)
 
 
 def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,9 +60,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m agents.agent")
     p.add_argument("--rundir", required=True)
     p.add_argument("--id", type=int, required=True)
-    p.add_argument("--port", type=int, default=0,
-                   help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
-    p.add_argument("--seed-port", type=int, required=True)
+    add_port_arguments(p)
     p.add_argument("--run-id", required=True)
     p.add_argument("--start-timeout", type=float, default=60.0)
     p.add_argument("--segment", type=int, default=0,

@@ -23,11 +23,11 @@ POLL_S = 0.2
 
 def parse_args(prog: str, argv=None, rerun_default: str | None = None) -> argparse.Namespace:
     """``--rundir --port --seed-port --run-id`` (and ``--rerun`` when ``rerun_default`` is given)."""
+    from zennet.session import add_port_arguments
+
     p = argparse.ArgumentParser(prog=prog)
     p.add_argument("--rundir", required=True)
-    p.add_argument("--port", type=int, default=0,
-                   help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
-    p.add_argument("--seed-port", type=int, required=True)
+    add_port_arguments(p)
     p.add_argument("--run-id", required=True)
     if rerun_default is not None:
         p.add_argument("--rerun", default=rerun_default, help="save | spawn | connect=URL")

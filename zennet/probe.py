@@ -24,16 +24,14 @@ from zennet.clock import RunClock, offset_with_retry, serve_clock
 from zennet.delay_line import DelayLine
 from zennet import delay_models
 from zennet.receiver import Receiver
-from zennet.session import declare_reliable_publisher, install_signal_handlers, loopback, open_session
+from zennet.session import add_port_arguments, declare_reliable_publisher, install_signal_handlers, loopback, open_session
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m zennet.probe")
     p.add_argument("--run", required=True)
     p.add_argument("--id", type=int, required=True)
-    p.add_argument("--port", type=int, default=0,
-                   help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
-    p.add_argument("--seed-port", type=int, required=True)
+    add_port_arguments(p)
     p.add_argument("--neighbours", default="")
     p.add_argument("--rate", type=float, default=200.0)
     p.add_argument("--duration", type=float, default=3.0)

@@ -124,6 +124,14 @@ class StopRequest:
         return None if self.signum is None else 128 + self.signum
 
 
+def add_port_arguments(parser) -> None:
+    """``--port`` (this process's listen port on 127.0.0.1, default 0: the kernel's pick, see
+    :func:`loopback`) and ``--seed-port`` (required): the embedded network of a run's processes."""
+    parser.add_argument("--port", type=int, default=0,
+                        help="listen port on 127.0.0.1 (embedded network); 0, the default: any free port")
+    parser.add_argument("--seed-port", type=int, required=True)
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that is free right now, for the seed a process binds at once; others
     listen on port 0 instead (see :func:`loopback`)."""

@@ -95,7 +95,7 @@ def _late_tick_share(report_dir: Path) -> float:
 
 def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
     """Judged only on a run that kept real time: on a 2-core machine too slow for 5 agents at
-    200 Hz beside the router and the delay relay (2026-12-16: 34 to 91 % of the ticks late, with
+    200 Hz beside the router and the delay relay (2026-12-16: 17 to 91 % of the ticks late, with
     this session's code and the one before alike), the samples were late at their source, and
     the test skips, saying so."""
     h = hosts
