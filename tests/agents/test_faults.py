@@ -104,18 +104,25 @@ def _live(tmp_path: Path, design: Path, text: str | None = None, duration: float
     return {**verify(run), "launch": info, "rundir": run}
 
 
+IN_FLIGHT_AT_END = 5  # samples per link (25 ms at 200 Hz) a receiver may stop before receiving
+
+
 @pytest.mark.parametrize("loss", [0.01, 0.05, 0.20])
 def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, loss):  # noqa: F811
     text = CONFIG.read_text().replace("per_link = false", f"per_link = false\nloss = {loss}")
     report = _live(tmp_path, ring_design, text)
     run = report["rundir"]
+    counters = {i: json.loads((run / f"agent-{i}.json").read_text()) for i in range(5)}
     received = lost = 0
     for i in range(5):
-        for link in json.loads((run / f"agent-{i}.json").read_text())["links"].values():
+        for j, link in counters[i]["links"].items():
             received += link["received"]
             lost += link["lost"]
+            # every sample the neighbour published reached this receiver, kept or lost, except the
+            # last few still in flight when the receiver stopped (15 of 10 010 missed on a loaded run)
+            assert link["received"] + link["lost"] >= counters[int(j)]["ticks"] - IN_FLIGHT_AT_END, (i, j)
     n = received + lost
-    assert report["lost_samples"] == lost and n >= 10 * (5 * 200)  # every arrival was either kept or lost
+    assert report["lost_samples"] == lost  # every arrival was either kept or lost, and the report says so
     sigma = (loss * (1 - loss) / n) ** 0.5
     assert abs(lost / n - loss) < 5 * sigma  # the seeded draw is the asked-for probability
     # a lost sample is replaced by the last one kept (hold): the law, plant and causality still check out,
