@@ -37,7 +37,7 @@ from agents.simulate import link_delay_models
 from agents.launch import StartSignal, load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
-from zennet import codec, delay_models, keys
+from zennet import codec, delay_models, jsonbytes, keys
 from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
@@ -93,6 +93,7 @@ def main(argv=None) -> int:
     law = design.law()
     a, b, c = scenario.agent.A, scenario.agent.B, scenario.agent.C
     f1_out, g_out = output_law(law, c)
+    uses_own = bool(np.any(f1_out))  # F1 != 0: the law reads the agent's own delayed output
     offset = np.zeros(b.shape[1]) if law.offsets is None else np.asarray(law.offsets[i], float)
     rate = scenario.run.rate_hz
     period = 1.0 / rate
@@ -212,7 +213,7 @@ def main(argv=None) -> int:
                             if got.value is not None:
                                 used.append(_used_record(who, got, t, j))
                 own_d = _or_history(own_line.value_at(t, prune=False), t, y_hist[i])
-                if own_d.value is not None and np.any(f1_out):
+                if own_d.value is not None and uses_own:
                     used.append(_used_record(i, own_d, t, "own"))
                 u = -law.F0 @ x - g_out @ z + offset
                 if own_d.value is not None:
@@ -228,8 +229,8 @@ def main(argv=None) -> int:
                 stats["ticks"] += 1
                 if k % every == 0:
                     ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
-                    tele.put(json.dumps({"agent": i, "k": k, "t": t, "p": x[pos].tolist(), "u": u.tolist(),
-                                         "ages": ages, "late_ticks": stats["late_ticks"]}).encode())
+                    tele.put(jsonbytes.dumps({"agent": i, "k": k, "t": t, "p": x[pos].tolist(), "u": u.tolist(),
+                                              "ages": ages, "late_ticks": stats["late_ticks"]}))
         finally:
             if recorder is not None:
                 try:
@@ -276,7 +277,7 @@ def _warm_up(plant: ZohPlant, x: np.ndarray, m: int, period: float, sample) -> N
     """Before t0: the first-call costs (the step's matrix exponential, the encoder) off the clock."""
     plant.step(x, np.zeros(m), period)
     codec.encode(sample)
-    json.dumps({"warm": x.tolist()})
+    jsonbytes.dumps({"warm": x.tolist()})
 
 
 def telemetry_every(rate_hz: float, view_hz: float = 50.0) -> int:

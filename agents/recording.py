@@ -32,6 +32,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from agents.mcap_index import pack_chunk_indexes
+from zennet import jsonbytes
 
 LAYOUT_VERSION = 1
 PROFILE = "zennet"
@@ -134,7 +135,7 @@ class McapFile:
         ns = max(0, int(round(t * 1e9)))
         pub = ns if publish_t is None else max(0, int(round(publish_t * 1e9)))
         self._writer.add_message(self._channel[topic], log_time=ns, publish_time=pub, sequence=sequence,
-                                 data=json.dumps(doc, separators=(",", ":")).encode())
+                                 data=jsonbytes.dumps(doc))
 
     def close(self) -> None:
         if not self._closed:
@@ -221,7 +222,7 @@ class MessageScan:
                         self.metadata = dict(rec.metadata)
                 for schema, channel, message in reader.iter_messages(log_time_order=True):
                     if schema is not None and schema.name in SCHEMAS:
-                        item = (message.log_time, schema.name, channel.topic, json.loads(message.data))
+                        item = (message.log_time, schema.name, channel.topic, jsonbytes.loads(message.data))
                         given += 1
                         yield item
             return
@@ -250,7 +251,7 @@ class MessageScan:
                         name, topic = channels[rec.channel_id]
                         if name in SCHEMAS:
                             try:
-                                out.append((rec.log_time, name, topic, json.loads(rec.data)))
+                                out.append((rec.log_time, name, topic, jsonbytes.loads(rec.data)))
                             except ValueError:
                                 break
             except Exception:  # noqa: BLE001 - the cut: keep every complete record before it
@@ -357,7 +358,7 @@ def _last_tick_in(path: Path, topic: str) -> dict | None:
     for recs in itertools.chain((records(c) for c in reversed(last)), [head]):
         ticks = [r for r in recs if isinstance(r, Message) and r.channel_id in ids]
         if ticks:
-            return json.loads(max(ticks, key=lambda m: m.log_time).data)
+            return jsonbytes.loads(max(ticks, key=lambda m: m.log_time).data)
     return None
 
 

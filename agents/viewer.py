@@ -22,7 +22,7 @@ from pathlib import Path
 from agents import listener, rerun_view
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
-from zennet import keys
+from zennet import jsonbytes, keys
 from zennet.session import StopRequest
 
 
@@ -77,7 +77,7 @@ def _handle(item, rec, view: rerun_view.LiveColumns, end: float, stats: dict) ->
         stats["before_start"] += 1
         return
     try:
-        doc = json.loads(data)
+        doc = jsonbytes.loads(data)
         view.add(int(doc["agent"]), float(doc["t"]), doc["p"], doc["u"], doc["ages"])
         stats["telemetry"] += 1
     except (ValueError, KeyError, TypeError, AttributeError):

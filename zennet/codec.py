@@ -16,6 +16,8 @@ import json
 import math
 from dataclasses import dataclass
 
+from zennet import jsonbytes
+
 VERSION = 1
 MAX_BYTES = 64 * 1024
 MAX_PAYLOAD = 1024
@@ -61,7 +63,7 @@ class Sample:
 def encode(s: Sample) -> bytes:
     doc = {"v": VERSION, "run": s.run, "sender": s.sender, "seq": s.seq, "t": s.t, "tick": s.tick,
            "y": list(s.y), "sent": s.sent}
-    return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+    return jsonbytes.dumps(doc, allow_nan=False)
 
 
 def _int(doc: dict, key: str) -> int:
@@ -85,7 +87,7 @@ def decode(data: bytes, run: str | None = None, dim: int | None = None) -> Sampl
     if len(data) > MAX_BYTES:
         raise CodecError("oversized", f"{len(data)} bytes > {MAX_BYTES}")
     try:
-        doc = json.loads(data)
+        doc = jsonbytes.loads(data)
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise CodecError("malformed", f"not JSON ({type(exc).__name__})") from exc
     if not isinstance(doc, dict):

@@ -42,6 +42,8 @@ class FixedDelay:
         return self.tau
 
     def __call__(self, t: np.ndarray | float) -> np.ndarray | float:
+        if isinstance(t, (float, int)):  # the delay lines' per-sample call: no numpy on the hot path
+            return self.tau
         return np.full_like(np.asarray(t, dtype=float), self.tau) if np.ndim(t) else self.tau
 
 

@@ -26,6 +26,9 @@ from zennet import delay_models
 from zennet.receiver import Receiver
 from zennet.session import add_port_arguments, declare_reliable_publisher, install_signal_handlers, loopback, open_session
 
+#: how long a probe waits after its last tick for its neighbours' last samples
+DRAIN_S = 1.0
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m zennet.probe")
@@ -102,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
                                 stats["unusable"] += 1
                             elif t_k > delay.tau_max + 0.05:  # after the start-up transient
                                 stats["errors_ms"].append(1e3 * abs(used.age - used.target))
+                _drain(lambda: all(seqs[j] and seqs[j][-1] >= steps for j in neighbours), lock)
             finally:
                 for s in subs:
                     s.undeclare()
@@ -116,6 +120,18 @@ def main(argv: list[str] | None = None) -> int:
                                          "gaps": _gaps(seqs[j])} for j in neighbours}}
         Path(args.out).write_text(json.dumps(report))
     return 0
+
+
+def _drain(done, lock, timeout: float = DRAIN_S) -> None:
+    """After the last tick: wait (at most ``timeout``) until ``done()``, every neighbour's last
+    sample received. A neighbour a few ticks behind (a loaded machine) still has samples in
+    flight; leaving at once lost 6 of 601 in a CI run."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with lock:
+            if done():
+                return
+        time.sleep(0.005)
 
 
 def _gaps(seq: list[int]) -> int:

@@ -1,0 +1,47 @@
+"""Compact JSON to and from bytes, fast on the hot paths, with the standard library's meaning.
+
+Every message of a run is JSON: the output samples on the wire (:mod:`zennet.codec`), every tick
+in the MCAP files, the live view's telemetry. With the standard library, encoding one agent's
+tick record (about 40 floats) took 92 us on a 2-core CI machine, where ``float.__repr__`` alone
+costs 1.9 us; orjson takes 5.4 us for the same bytes. So orjson does the work, and the standard
+library is the fallback wherever the two would differ:
+
+- :func:`dumps` gives what ``json.dumps(doc, separators=(",", ":"))`` gives, up to the spelling of
+  floats (both write the shortest text that reads back to the same double: ``1e-05`` / ``1e-5``)
+  and of non-ASCII text (escaped / UTF-8). orjson writes NaN and infinities as ``null``, which
+  would lose them, so an output with a ``null`` in it is made again by the standard library (a
+  real ``None`` comes out the same either way); so is anything orjson refuses (integers beyond
+  64 bits, numpy scalars, non-string keys). ``allow_nan=False`` raises ValueError on a NaN or
+  an infinity, as the standard library does.
+- :func:`loads` reads with orjson and, for anything orjson rejects, with ``json.loads``: the same
+  documents are accepted as before (``NaN`` literals, ``1e400``, UTF-16 bytes) and the same
+  exceptions are raised for the rest (``json.JSONDecodeError``, ``UnicodeDecodeError``,
+  ``RecursionError``). One difference: an integer outside [-2^63, 2^64) is read as the nearest
+  float, not as a Python int (as JavaScript reads it). So a wire sample whose sender, seq or
+  tick is that large is now rejected as "schema" (not an integer) where it used to be accepted.
+"""
+
+from __future__ import annotations
+
+import json
+
+import orjson
+
+
+def dumps(doc, allow_nan: bool = True) -> bytes:
+    """``json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()``, through orjson."""
+    try:
+        out = orjson.dumps(doc)
+    except TypeError:
+        out = b"null"  # something orjson does not take: the standard library decides
+    if b"null" in out:
+        return json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()
+    return out
+
+
+def loads(data: bytes | str):
+    """``json.loads(data)``, through orjson."""
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:
+        return json.loads(data)
