@@ -22,6 +22,7 @@ most the last chunk.
 
 from __future__ import annotations
 
+import heapq
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -220,11 +221,16 @@ class MessageScan:
                 for rec in reader.iter_metadata():
                     if rec.name == "zennet.run":
                         self.metadata = dict(rec.metadata)
-                for schema, channel, message in reader.iter_messages(log_time_order=True):
-                    if schema is not None and schema.name in SCHEMAS:
-                        item = (message.log_time, schema.name, channel.topic, jsonbytes.loads(message.data))
-                        given += 1
-                        yield item
+                summary = reader.get_summary()
+                if summary is not None and summary.chunk_indexes:
+                    messages = _indexed_in_log_time_order(f, summary)
+                else:  # a finished file without an index (not one of ours): the library's own read
+                    messages = ((m.log_time, s.name, c.topic, m.data) for s, c, m in reader.iter_messages()
+                                if s is not None and s.name in SCHEMAS)
+                for log_time, name, topic, data in messages:
+                    item = (log_time, name, topic, jsonbytes.loads(data))
+                    given += 1
+                    yield item
             return
         except Exception:  # noqa: BLE001 - any damage: fall back to the record-by-record reader
             pass
@@ -258,6 +264,36 @@ class MessageScan:
                 pass
         out.sort(key=lambda m: m[0])  # stable: ties in file order, as the indexed read gives them
         return out
+
+
+def _indexed_in_log_time_order(f, summary) -> Iterator[tuple[int, str, str, bytes]]:
+    """A finished file's layout-1 messages (log time, schema name, topic, raw data) in log-time
+    order, ties in file order, as ``iter_messages(log_time_order=True)`` gives them, but chunk by
+    chunk with a heap of plain tuples: a message is given once no chunk still ahead (by the chunk
+    index's start times) can hold an earlier one. Only the chunks whose times overlap are held. The
+    library's own ordering compares every message in Python (``_Orderable.__lt__``), which took
+    most of a soak's verification; our writers write in time order, so little is ever held."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    ahead = [float("inf")] * len(chunks)  # the earliest start time among the chunks after each one
+    for k in range(len(chunks) - 2, -1, -1):
+        ahead[k] = min(ahead[k + 1], chunks[k + 1].message_start_time)
+    kinds = {cid: (summary.schemas[ch.schema_id].name, ch.topic) for cid, ch in summary.channels.items()
+             if ch.schema_id in summary.schemas and summary.schemas[ch.schema_id].name in SCHEMAS}
+    heap: list[tuple[int, int, str, str, bytes]] = []
+    n = 0
+    for k, index in enumerate(chunks):
+        f.seek(index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
+        for record in breakup_chunk(Chunk.read(ReadDataStream(f))):
+            if isinstance(record, Message) and record.channel_id in kinds:
+                heapq.heappush(heap, (record.log_time, n, *kinds[record.channel_id], record.data))
+                n += 1
+        while heap and heap[0][0] <= ahead[k]:  # a tie with a later chunk: this one is first in the file
+            log_time, _, name, topic, data = heapq.heappop(heap)
+            yield log_time, name, topic, data
 
 
 def read_messages(path: str | Path) -> tuple[dict[str, str], list[tuple[str, str, dict]], bool]:

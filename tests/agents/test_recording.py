@@ -149,3 +149,26 @@ def test_last_tick_is_the_full_readers_last_tick_of_the_newest_segment_with_one(
     (tmp_path / "agent-0.r1.mcap").write_bytes((tmp_path / "agent-0.r1.mcap").read_bytes()[:600])
     assert last_tick(tmp_path, 0)["tick"] == got["tick"]  # the segment before it
     assert last_tick(tmp_path, 1) is None
+
+
+def test_the_scan_gives_the_libraries_log_time_order_also_when_chunks_overlap(tmp_path):
+    """Messages written out of time order (the wire log's receive times from several threads, and
+    worse: chunks whose time ranges overlap, ties included) come out as mcap's own log-time-ordered
+    read gives them."""
+    from agents.recording import EVENTS_TOPIC, McapFile, MessageScan, wire_topic
+
+    rng = np.random.default_rng(5)
+    topics = {wire_topic(0): "zennet.WireSample", EVENTS_TOPIC: "zennet.Event"}
+    times = np.concatenate([np.arange(2000) * 1e-3 + rng.uniform(-0.05, 0.05, 2000),  # jittered, overlapping
+                            rng.integers(0, 40, 300) * 0.05])  # late stragglers, many at equal times
+    with McapFile(tmp_path / "w.mcap", "wire", "r", [0], topics, chunk_size=4096) as f:
+        for k, t in enumerate(times):
+            f.write(EVENTS_TOPIC, {"t": float(t), "kind": "alive", "agent": k, "detail": ""}, float(t), sequence=k)
+    with open(tmp_path / "w.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        assert len(reader.get_summary().chunk_indexes) > 20
+        expected = [(m.log_time, json.loads(m.data)["agent"]) for _, _, m in reader.iter_messages(log_time_order=True)]
+    scan = MessageScan(tmp_path / "w.mcap")
+    got = [(log_time, doc["agent"]) for log_time, _, _, doc in scan]
+    assert not scan.recovered and got == expected and len(got) == len(times)
+    assert got != sorted(got, key=lambda m: m[1])  # the file really was out of order
