@@ -76,17 +76,23 @@ def _own_samples(rundir: Path) -> dict[str, list[list]]:
     return out
 
 
-def late_slopes(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, float]:
+def late_fits(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, tuple[float, float]]:
     """Per process that was sampled over at least half of the run: the least-squares RSS slope over
-    the second half of its samples (after its first minute at least), KiB per minute."""
-    from agents.memory import slope_per_minute
+    the second half of its samples (after its first minute at least) and its standard error, KiB
+    per minute (:func:`agents.memory.slope_fit`)."""
+    from agents.memory import slope_fit
 
     out = {}
     for key, pts in samples.items():
         span = pts[-1][0] - pts[0][0] if pts else 0.0
-        if span >= duration / 2 and (v := slope_per_minute(pts, skip_s=max(60.0, span / 2))) is not None:
-            out[key] = v
+        if span >= duration / 2 and (fit := slope_fit(pts, skip_s=max(60.0, span / 2))) is not None:
+            out[key] = fit
     return out
+
+
+def late_slopes(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, float]:
+    """The slopes of :func:`late_fits` alone: what the verdict judges."""
+    return {k: v[0] for k, v in late_fits(samples, duration).items()}
 
 
 def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
@@ -164,7 +170,8 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
                   for k, pts in own.items()}
     own_slopes = {k: v for k, v in own_slopes.items() if v["rss"] is not None}
     rss_end = {k: v[-1][1] for k, v in samples.items()}
-    late = late_slopes(samples, duration)
+    fits = late_fits(samples, duration)
+    late = {k: v[0] for k, v in fits.items()}
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
         "suite": "soak", "quick": quick, "machine": _machine(), "agents": n, "rate_hz": rate, "duration_s": duration,
@@ -174,6 +181,8 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         "own_memory_samples": own,  # [s, rss, heap, Python blocks, returned by the trim, held by the allocator] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
         "memory_late_slope_kib_per_min": late,  # second half of each long-lived process's life
+        # the standard error of each of those slopes (the samples' scatter around the line)
+        "memory_late_slope_stderr_kib_per_min": {k: v[1] for k, v in fits.items()},
         "flat_threshold_kib_per_min": FLAT_KIB_PER_MIN,
         "memory_flat": is_flat(late),
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
@@ -192,7 +201,9 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         worst = max(late, key=lambda k: abs(late[k]))
         say(f"memory flat (RSS slope over the second half of each process that lived >= half the run, "
             f"|.| <= {FLAT_KIB_PER_MIN:g} KiB/min): {result['memory_flat']}; {len(late)} processes, worst "
-            f"{worst.split('@')[0]} {late[worst]:+.1f} KiB/min")
+            f"{worst.split('@')[0]} {late[worst]:+.1f} +- {fits[worst][1]:.1f} (standard error) KiB/min")
+        say("  second half, each: " + ", ".join(f"{k.split('@')[0]} {v[0]:+.1f} +- {v[1]:.1f}"
+                                                 for k, v in sorted(fits.items())))
     for kind, name, unit in (("rss", "RSS", "KiB/min"), ("heap", "live C heap", "KiB/min"),
                              ("held", "held by the C allocator", "KiB/min"),
                              ("py_blocks", "Python objects", "blocks/min"),

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from agents.bench_soak import FLAT_KIB_PER_MIN, is_flat, late_slopes
+from agents.bench_soak import FLAT_KIB_PER_MIN, is_flat, late_fits, late_slopes
 
 
 def _series(rss, seconds=600.0, every=5.0):
@@ -25,3 +25,5 @@ def test_late_slopes_see_a_ramp_a_plateau_and_ignore_short_lived_processes():
     assert not is_flat(late)
     del late["ramp@2"]
     assert is_flat(late) and not is_flat({}) and not is_flat({"x": FLAT_KIB_PER_MIN + 1})
+    fits = late_fits(samples, 600.0)
+    assert fits["ramp@2"][1] < 1e-6 and 0 < fits["flat@1"][1] < 5  # no scatter / 40 KiB of it
