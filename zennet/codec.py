@@ -2,7 +2,8 @@
 
 JSON with a JSON Schema is the encoding of the MCAP run files too (agents/recording.py), so one
 sample reads the same on the wire, in ``wire.mcap`` and in Foxglove; float64 values survive the
-round trip exactly (``repr``), and a sample of a 4-vector is about 200 bytes, small beside 200 Hz.
+round trip exactly (the shortest text that reads back to the same double, :mod:`zennet.jsonbytes`),
+and a sample of a 4-vector is about 200 bytes, small beside 200 Hz.
 
 Every sample carries: schema version, run id, sender id, sequence number, sample time t_k on the
 run's shared clock, tick index, the payload vector and the sender's send time. :func:`decode`
