@@ -90,11 +90,6 @@ def late_fits(samples: dict[str, list[tuple[float, float]]], duration: float) ->
     return out
 
 
-def late_slopes(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, float]:
-    """The slopes of :func:`late_fits` alone: what the verdict judges."""
-    return {k: v[0] for k, v in late_fits(samples, duration).items()}
-
-
 def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
     """Every long-lived process's late slope within +-limit (False when there is none to judge)."""
     return bool(late) and all(abs(v) <= limit for v in late.values())
