@@ -41,9 +41,12 @@ def hosts():
         router.wait(timeout=10)
 
 
-def split_run(h, design: Path, workdir: Path, run_id: str, duration: float = 5.0, b_endpoint: str | None = None) -> dict:
+def split_run(h, design: Path, workdir: Path, run_id: str, duration: float = 5.0, b_endpoint: str | None = None,
+              rate_hz: float | None = None) -> dict:
     """Agents 0-1 on host a (primary launcher), 2-4 on host b; a collects b's files and verifies."""
     common = ["--design", str(design), "--run-id", run_id, "--duration", str(duration), "-q", "--rerun", "off"]
+    if rate_hz is not None:
+        common += ["--rate", f"{rate_hz:g}"]
     a = subprocess.Popen(h.cmd(h.a, sys.executable, "-m", "agents.cli", "launch", str(CONFIG), "-o",
                                str(workdir / "a"), "--only-agents", "0,1", "--network", f"tcp/{h.router_a}:7447",
                                *common), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -86,6 +89,11 @@ def _all_links(report_dir: Path) -> dict:
 #: a run in which more than this share of the agents' ticks woke over half a period late did not
 #: keep soft real time: a sample published that late is late however well the delay line works
 LATE_TICK_SHARE_MAX = 0.10
+#: the below-tau case's tick rate: what it judges (a delay below tau absorbed exactly) does not
+#: depend on the rate, and at the scenario's 200 Hz a 2-core machine did not keep real time beside
+#: the router and the delay relay (2026-12-16: 17 to 91 % of the ticks late; at 100 Hz 13 to 53 %,
+#: at 50 Hz 0 % in 3 runs). tau = 140 ms is 7 periods at 50 Hz, as it is 28 at 200 Hz.
+RATE_HZ = 50.0
 
 
 def _late_tick_share(report_dir: Path) -> float:
@@ -94,17 +102,16 @@ def _late_tick_share(report_dir: Path) -> float:
 
 
 def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
-    """Judged only on a run that kept real time: on a 2-core machine too slow for 5 agents at
-    200 Hz beside the router and the delay relay (2026-12-16: 17 to 91 % of the ticks late, with
-    this session's code and the one before alike), the samples were late at their source, and
-    the test skips, saying so."""
+    """At ``RATE_HZ``, and judged only on a run that kept real time: where more ticks are late
+    than ``LATE_TICK_SHARE_MAX``, the samples were late at their source, and the test skips,
+    saying so (it did at 200 Hz on a 2-core machine, in every CI run of 2026-12-16)."""
     h = hosts
     # 40 ms each way (symmetric: the clock estimate stays unbiased); host b's clients reach each other
     # through the router, twice across the link: 80 ms, still well below tau = 140 ms
     for attempt in ("first", "again"):
         work = tmp_path / attempt
         with delayed_link_b(h, 40) as (endpoint, how):
-            report = split_run(h, design, work, f"mh40{attempt}", b_endpoint=endpoint)
+            report = split_run(h, design, work, f"mh40{attempt}", b_endpoint=endpoint, rate_hz=RATE_HZ)
         links = _all_links(work / "a")
         share = _late_tick_share(work / "a")
         # a late sample between agents 0 and 1 (host a, no delay, 140 ms to spare) means the whole
@@ -122,7 +129,7 @@ def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
     assert all(link["late"] == 0 for link in links.values())  # ... but 40 and 80 ms < tau = 140 ms
     assert report["verified"] and report["delay_error_ms"]["max"] < 1e-6, report["checks"]
     report_line(f"{how}, 40 ms each way < tau: late samples 0, delay error max {report['delay_error_ms']['max']:.1e} ms, "
-                f"verified {report['verified']}")
+                f"verified {report['verified']}, {share:.0%} of the ticks late")
 
 
 def test_a_delay_above_tau_is_detected_as_late_samples(hosts, design, tmp_path):
