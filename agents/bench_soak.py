@@ -3,8 +3,8 @@
 10 agents at 100 Hz for 10 minutes (``--quick``: 5 agents, 2 minutes; ``--duration S`` for
 longer, to see where the memory levels off); every 30 s one agent,
 chosen at random (seeded), is SIGKILLed and the launcher restarts it (``restart`` option: it
-rejoins and the replay marks the gap). Every 5 s the resident memory of every process of the run
-is sampled from /proc, and every process that ends normally reports its own samples (every 5 s:
+rejoins and the replay marks the gap). Every second (``SAMPLE_EVERY_S``) the resident memory of
+every process of the run is sampled from /proc, and every process that ends normally reports its own samples (every 5 s:
 RSS, the C heap in use and what the C allocator holds for it, see :mod:`agents.memory`).
 Reported: per process the slope of each (least squares after the first minute of each process's
 life, KiB per minute), whether every agent was still ticking at the end (no deadlock: each agent's last segment
@@ -37,6 +37,12 @@ FLAT_KIB_PER_MIN = 64.0
 #: the shortest soak (``--duration``): the first minute of each process is its warm-up, and the
 #: verdict needs a second half after it with kills in it
 MIN_DURATION_S = 120.0
+#: the watcher's sampling period. The resident sizes scatter by 95 to 195 KiB around their trend
+#: (soak E, 2026-12-16), nearly independently from one 5 s sample to the next for the agents and
+#: the recorder (lag-1 autocorrelation -0.1 to +0.3; the viewer's +0.4 to +0.7). Sampled every
+#: 5 s, a restarted agent's late slope had a standard error of up to 27 KiB/min against the 64
+#: of the verdict; five times the samples cut that by up to sqrt(5).
+SAMPLE_EVERY_S = 1.0
 #: the run's listening processes besides the agents (the viewer only with a live view)
 LISTENERS = ("recorder", "viewer")
 
@@ -121,7 +127,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         def watch() -> None:
             start = None
             next_kill = None
-            while not stop.wait(5.0):
+            while not stop.wait(SAMPLE_EVERY_S):
                 pids = _run_pids(rundir)
                 if len([r for r in pids if r.startswith("agent-")]) < n:
                     continue  # not started yet, or an agent between kill and restart
