@@ -158,33 +158,36 @@ def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 20
     from zennet.session import free_port
 
     workdir.mkdir(parents=True, exist_ok=True)
-    seed = free_port()  # the lowest id listens there; the others on any free port
-    ports = {i: seed if i == min(neighbours) else 0 for i in neighbours}
-    t0 = time.monotonic() + start_delay + 0.15 * len(neighbours)
-    procs = {}
-    for i, nb in sorted(neighbours.items(), key=lambda kv: (join or {}).get(kv[0], -1.0)):
-        if join and i in join:
-            time.sleep(max(0.0, t0 + join[i] - time.monotonic()))
-        cmd = [sys.executable, "-m", "zennet.probe", "--run", run_id, "--id", str(i), "--port", str(ports[i]),
-               "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
-               "--duration", str(duration), "--t0", repr(t0),
-               "--delay", json.dumps(delay or {"kind": "fixed", "tau": 0.1}),
-               "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else []) \
-            + (["--sync-clock"] if sync_clock else [])
-        procs[i] = subprocess.Popen(cmd)
-    for i, at in (kill or {}).items():
-        time.sleep(max(0.0, t0 + at - time.monotonic()))
-        procs[i].send_signal(_signal.SIGKILL)
-    deadline = time.monotonic() + timeout + start_delay + duration
-    for p in procs.values():
-        try:
-            p.wait(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-    out = {}
-    for i in neighbours:
-        f = workdir / f"probe-{i}.json"
-        if f.exists():
-            out[i] = json.loads(f.read_text())
-    return out
+    # the seed peer is this process's, bound at once (as the launcher's): every probe listens on
+    # port 0 and connects to it, so no port is picked before the process that binds it starts,
+    # and a killed probe takes no seed with it
+    seed = free_port()
+    with open_session(loopback(seed, seed)):
+        t0 = time.monotonic() + start_delay + 0.15 * len(neighbours)
+        procs = {}
+        for i, nb in sorted(neighbours.items(), key=lambda kv: (join or {}).get(kv[0], -1.0)):
+            if join and i in join:
+                time.sleep(max(0.0, t0 + join[i] - time.monotonic()))
+            cmd = [sys.executable, "-m", "zennet.probe", "--run", run_id, "--id", str(i), "--port", "0",
+                   "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
+                   "--duration", str(duration), "--t0", repr(t0),
+                   "--delay", json.dumps(delay or {"kind": "fixed", "tau": 0.1}),
+                   "--out", str(workdir / f"probe-{i}.json")] + (["--interpolate"] if interpolate else []) \
+                + (["--sync-clock"] if sync_clock else [])
+            procs[i] = subprocess.Popen(cmd)
+        for i, at in (kill or {}).items():
+            time.sleep(max(0.0, t0 + at - time.monotonic()))
+            procs[i].send_signal(_signal.SIGKILL)
+        deadline = time.monotonic() + timeout + start_delay + duration
+        for p in procs.values():
+            try:
+                p.wait(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        out = {}
+        for i in neighbours:
+            f = workdir / f"probe-{i}.json"
+            if f.exists():
+                out[i] = json.loads(f.read_text())
+        return out
