@@ -160,7 +160,7 @@ def main(argv=None) -> int:
             clock = RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
             k_first = 0
             if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
-                x, k_first = _resume_point(rundir, i, args.segment, x, clock.now(), period, phase)
+                x, k_first = _resume_point(rundir, i, x, clock.now(), period, phase)
                 stats["rejoined_at_tick"] = k_first
             # from here on SIGTERM/SIGINT end the loop between two ticks, never inside a write of the
             # MCAP (a SystemExit there finished files whose index missed a chunk: seen in CI)
@@ -260,7 +260,7 @@ def main(argv=None) -> int:
     return 0 if stop is None or stop.exit_code is None else stop.exit_code
 
 
-def _resume_point(rundir: Path, i: int, segment: int, x0: np.ndarray, now: float, period: float,
+def _resume_point(rundir: Path, i: int, x0: np.ndarray, now: float, period: float,
                   phase: float) -> tuple[np.ndarray, int]:
     """The last state recorded by this agent's earlier processes (recovered if they were killed),
     and the first tick still ahead (half a second of margin for start-up). Only the newest

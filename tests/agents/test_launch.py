@@ -77,6 +77,7 @@ def test_wire_log_holds_every_sample_as_sent(ring_run):
                 f"{report['wire']['latency_ms']['p99']:.2f} ms")
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # run.rrd, as the viewer writes it (footer=False)
 def test_replays_of_live_and_simulated_runs_have_one_rerun_layout(ring_run, ring_design, tmp_path):
     from agents import rerun_view as rv
 
