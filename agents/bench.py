@@ -256,6 +256,10 @@ def main(args: argparse.Namespace) -> int:
         from agents.bench_emulation import bench_emulation
 
         result = bench_emulation(args.quick, say)
+    elif args.suite == "peers":
+        from agents.bench_peers import bench_peers
+
+        result = bench_peers(args.quick, say)
     elif args.suite == "soak":
         from agents.bench_soak import bench_soak
 

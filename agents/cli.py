@@ -370,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--config", default=None, help="a raw Zenoh config file (JSON5) instead")
     r.set_defaults(func=cmd_router)
     b = sub.add_parser("bench", help="benchmarks, printed as a table and written as JSON")
-    b.add_argument("suite", choices=["designer", "network", "emulation", "soak"], help="which benchmark")
+    b.add_argument("suite", choices=["designer", "network", "emulation", "soak", "peers"], help="which benchmark")
     b.add_argument("-o", "--output", default=None, help="JSON file (default bench-<suite>.json)")
     b.add_argument("--quick", action="store_true", help="a shorter run (fewer sizes)")
     b.add_argument("--rerun", default=None, metavar="MODE",
