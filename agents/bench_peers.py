@@ -28,17 +28,6 @@ BATCH = 10
 PREFIX = "zennet-bench-peers"
 
 
-def _rss_anon_kib() -> float | None:
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("RssAnon:"):
-                    return float(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
 def peer(seed_port: int, index: int) -> None:
     """One short-lived peer: connect to the seed, declare a token, publish until killed."""
     from zennet.session import loopback, open_session
@@ -55,7 +44,7 @@ def peer(seed_port: int, index: int) -> None:
 def bench_peers(quick: bool, say, peers: int | None = None, batch: int = BATCH) -> dict:
     """``peers`` short-lived peers (default 120, ``quick`` 30), RssAnon read after every ``batch``."""
     from agents.bench import _machine
-    from agents.memory import allocator
+    from agents.memory import allocator, rss_kib
     from zennet.session import free_port, loopback, open_session
 
     n = peers or (3 * BATCH if quick else 12 * BATCH)
@@ -70,7 +59,7 @@ def bench_peers(quick: bool, say, peers: int | None = None, batch: int = BATCH) 
             heard[who] = heard.get(who, 0) + 1
 
     seed = free_port()
-    rss: list[tuple[int, float | None]] = [(0, _rss_anon_kib())]
+    rss: list[tuple[int, float | None]] = [(0, rss_kib(field="RssAnon"))]
     exits = []
     with open_session(loopback(seed, seed)) as session:
         sub = session.declare_subscriber(f"{PREFIX}/out/*", on_sample)
@@ -87,7 +76,7 @@ def bench_peers(quick: bool, say, peers: int | None = None, batch: int = BATCH) 
             exits.append(p.wait())
             time.sleep(1.0)  # its links close; the next one comes
             if (k + 1) % batch == 0:
-                rss.append((k + 1, _rss_anon_kib()))
+                rss.append((k + 1, rss_kib(field="RssAnon")))
                 say(f"  {k + 1:4d} peers gone: RssAnon {rss[-1][1]:.0f} KiB")
         sub.undeclare()
         alive.undeclare()

@@ -58,12 +58,13 @@ def _glibc():
         return None
 
 
-def rss_kib(pid: int | str = "self") -> float | None:
-    """Resident set size of a process in KiB (None if it is gone or /proc is absent)."""
+def rss_kib(pid: int | str = "self", field: str = "VmRSS") -> float | None:
+    """Resident set size of a process in KiB (None if it is gone or /proc is absent); ``field``
+    another line of /proc/<pid>/status in kB, e.g. ``RssAnon`` (its anonymous part)."""
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return float(line.split()[1])
     except OSError:
         return None

@@ -11,6 +11,16 @@ from agents import memory
 glibc = pytest.mark.skipif(memory._glibc() is None, reason="needs glibc >= 2.33 (mallinfo2, malloc_trim)")
 
 
+def test_the_resident_set_is_its_anonymous_file_and_shared_parts():
+    parts = [memory.rss_kib(field=f) for f in ("RssAnon", "RssFile", "RssShmem")]
+    assert all(p is not None and p >= 0 for p in parts) and parts[0] > 0
+    assert abs(sum(parts) - memory.rss_kib()) <= 1024  # the kernel's identity, read a few us apart
+    block = np.ones(32 * 2**20 // 8)  # 32 MiB touched: anonymous memory
+    assert memory.rss_kib(field="RssAnon") - parts[0] >= 30 * 1024
+    del block
+    assert memory.rss_kib(field="NoSuchField") is None
+
+
 @glibc
 def test_a_known_allocation_shows_in_the_rss_and_in_the_live_heap_and_leaves_the_heap():
     rss0, heap0 = memory.rss_kib(), memory.heap_kib()

@@ -92,7 +92,7 @@ LATE_TICK_SHARE_MAX = 0.10
 #: the below-tau case's tick rate: what it judges (a delay below tau absorbed exactly) does not
 #: depend on the rate, and at the scenario's 200 Hz a 2-core machine did not keep real time beside
 #: the router and the delay relay (2026-12-16: 17 to 91 % of the ticks late; at 100 Hz 13 to 53 %,
-#: at 50 Hz 0 % in 3 runs). tau = 140 ms is 7 periods at 50 Hz, as it is 28 at 200 Hz.
+#: at 50 Hz 0 % in 4 runs). tau = 140 ms is 7 periods at 50 Hz, as it is 28 at 200 Hz.
 RATE_HZ = 50.0
 
 
