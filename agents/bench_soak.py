@@ -13,7 +13,8 @@ which the kills break on purpose). A flat live heap under a growing RSS is not a
 heap: if what the allocator holds grows, it is the allocator's retention; if that is flat too, the
 growth lies outside the C allocator (Python's arenas, first touches, the Rerun bindings' own
 allocator). All three are printed so that the reader can tell. The verdict ``memory_flat``
-judges the RSS slope over the second half of each long-lived process (``FLAT_KIB_PER_MIN``).
+judges the RSS slope of each process after its warm-up (``WARM_UP_S``), for every process that
+lived at least ``MIN_WINDOW_S`` past it, against ``FLAT_KIB_PER_MIN``; null when none did.
 """
 
 from __future__ import annotations
@@ -30,10 +31,20 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-#: "stays flat": the RSS slope over the second half of a process's life, for every process that
-#: lived through at least half of the run, is at most this (3.75 MiB an hour, under 3 % of an
-#: agent's ~140 MiB an hour). Fixed before the measurement it judges, not fitted to it.
+#: "stays flat": the RSS slope after a process's warm-up is at most this (3.75 MiB an hour, under
+#: 3 % of an agent's ~140 MiB an hour). Fixed before the measurement it judges, not fitted to it.
 FLAT_KIB_PER_MIN = 64.0
+#: a process's warm-up, not judged: every process's resident size rises by 0.2 to 0.5 MiB over its
+#: first minutes and then levels off (the never-killed agents of the soaks of 2026-12-16: +62 to
+#: +114 KiB/min from minute 1 to 6 of their life, +6 to +31 after; the half-hour soak's second half
+#: -2 to +35). Until 2026-12-17 the rule judged the second half of every process that lived half
+#: the run, so in a 10-minute soak a process killed or restarted midway was judged on minutes 3 to
+#: 6 of its life, its warm-up, and the verdict went either way on the same seed (README, Soak).
+#: Decided on that evidence, before the runs that the new rule judges.
+WARM_UP_S = 360.0
+#: the shortest judged window after the warm-up (3 minutes of 1 s samples: standard errors of
+#: about 5 to 15 KiB/min); a process that lives less past its warm-up is reported, not judged
+MIN_WINDOW_S = 180.0
 #: the shortest soak (``--duration``): the first minute of each process is its warm-up, and the
 #: verdict needs a second half after it with kills in it
 MIN_DURATION_S = 120.0
@@ -82,23 +93,26 @@ def _own_samples(rundir: Path) -> dict[str, list[list]]:
     return out
 
 
-def late_fits(samples: dict[str, list[tuple[float, float]]], duration: float) -> dict[str, tuple[float, float]]:
-    """Per process that was sampled over at least half of the run: the least-squares RSS slope over
-    the second half of its samples (after its first minute at least) and its standard error, KiB
-    per minute (:func:`agents.memory.slope_fit`)."""
+def late_fits(samples: dict[str, list[tuple[float, float]]], warm_up: float = WARM_UP_S,
+              min_window: float = MIN_WINDOW_S) -> dict[str, tuple[float, float]]:
+    """Per process sampled for at least ``warm_up + min_window`` seconds: the least-squares RSS
+    slope after its first ``warm_up`` seconds, and its standard error, KiB per minute
+    (:func:`agents.memory.slope_fit`)."""
     from agents.memory import slope_fit
 
     out = {}
     for key, pts in samples.items():
         span = pts[-1][0] - pts[0][0] if pts else 0.0
-        if span >= duration / 2 and (fit := slope_fit(pts, skip_s=max(60.0, span / 2))) is not None:
+        if span >= warm_up + min_window and (fit := slope_fit(pts, skip_s=warm_up)) is not None:
             out[key] = fit
     return out
 
 
-def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool:
-    """Every long-lived process's late slope within +-limit (False when there is none to judge)."""
-    return bool(late) and all(abs(v) <= limit for v in late.values())
+def is_flat(late: dict[str, float], limit: float = FLAT_KIB_PER_MIN) -> bool | None:
+    """Every judged process's slope after its warm-up within +-limit; None: no process to judge."""
+    if not late:
+        return None
+    return all(abs(v) <= limit for v in late.values())
 
 
 def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: float | None = None) -> dict:
@@ -171,7 +185,7 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
                   for k, pts in own.items()}
     own_slopes = {k: v for k, v in own_slopes.items() if v["rss"] is not None}
     rss_end = {k: v[-1][1] for k, v in samples.items()}
-    fits = late_fits(samples, duration)
+    fits = late_fits(samples)
     late = {k: v[0] for k, v in fits.items()}
     checks = {k: report["checks"][k] for k in ("control_law", "plant", "causality", "integrity")}
     result = {
@@ -181,10 +195,13 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
         "own_memory_slope_kib_per_min": own_slopes,  # from the processes' own samples: RSS, live C heap, held
         "own_memory_samples": own,  # [s, rss, heap, Python blocks, returned by the trim, held by the allocator] per process
         "max_abs_slope_kib_per_min": max((abs(v) for v in slopes.values()), default=None),
-        "memory_late_slope_kib_per_min": late,  # second half of each long-lived process's life
+        "memory_late_slope_kib_per_min": late,  # after each judged process's warm-up
         # the standard error of each of those slopes (the samples' scatter around the line)
         "memory_late_slope_stderr_kib_per_min": {k: v[1] for k, v in fits.items()},
-        "flat_threshold_kib_per_min": FLAT_KIB_PER_MIN,
+        "flat_threshold_kib_per_min": FLAT_KIB_PER_MIN, "memory_warm_up_s": WARM_UP_S,
+        "memory_min_window_s": MIN_WINDOW_S,
+        # the processes too short-lived past their warm-up to be judged (their slopes above)
+        "memory_not_judged": sorted(k for k in samples if k not in fits),
         "memory_flat": is_flat(late),
         "no_deadlock": all(v == expected_last for v in last_ticks.values()), "last_ticks": last_ticks,
         "verification_checks": checks, "gaps": report["gaps"], "late_ticks": report["late_ticks"],
@@ -198,13 +215,17 @@ def bench_soak(quick: bool, say, seed: int = 7, rerun: str = "save", duration: f
             f"{max(abs(v) for v in agent_slopes):.1f} KiB/min"
             + "".join(f"; {k.split('@')[0]} {v:+.1f}" for k, v in slopes.items() if k.split("@")[0] in LISTENERS)
             + " KiB/min")
+    rule = (f"RSS slope after each process's first {WARM_UP_S / 60:g} minutes, of every process that lived "
+            f"{MIN_WINDOW_S / 60:g} minutes more, |.| <= {FLAT_KIB_PER_MIN:g} KiB/min")
     if late:
         worst = max(late, key=lambda k: abs(late[k]))
-        say(f"memory flat (RSS slope over the second half of each process that lived >= half the run, "
-            f"|.| <= {FLAT_KIB_PER_MIN:g} KiB/min): {result['memory_flat']}; {len(late)} processes, worst "
+        say(f"memory flat ({rule}): {result['memory_flat']}; {len(late)} processes, worst "
             f"{worst.split('@')[0]} {late[worst]:+.1f} +- {fits[worst][1]:.1f} (standard error) KiB/min")
-        say("  second half, each: " + ", ".join(f"{k.split('@')[0]} {v[0]:+.1f} +- {v[1]:.1f}"
-                                                 for k, v in sorted(fits.items())))
+        say("  after the warm-up, each: " + ", ".join(f"{k.split('@')[0]} {v[0]:+.1f} +- {v[1]:.1f}"
+                                                       for k, v in sorted(fits.items())))
+    else:
+        say(f"memory not judged ({rule}): no process lived {(WARM_UP_S + MIN_WINDOW_S) / 60:g} minutes; "
+            f"run --duration {WARM_UP_S + MIN_WINDOW_S:g} or more")
     for kind, name, unit in (("rss", "RSS", "KiB/min"), ("heap", "live C heap", "KiB/min"),
                              ("held", "held by the C allocator", "KiB/min"),
                              ("py_blocks", "Python objects", "blocks/min"),
