@@ -39,7 +39,7 @@ FLAT_KIB_PER_MIN = 64.0
 #: +114 KiB/min from minute 1 to 6 of their life, +6 to +31 after; the half-hour soak's second half
 #: -2 to +35). Until 2026-12-17 the rule judged the second half of every process that lived half
 #: the run, so in a 10-minute soak a process killed or restarted midway was judged on minutes 3 to
-#: 6 of its life, its warm-up, and the verdict went either way on the same seed (README, Soak).
+#: 6 of its life, its warm-up, and the verdict went either way on the same seed (docs/soak.md).
 #: Decided on that evidence, before the runs that the new rule judges.
 WARM_UP_S = 360.0
 #: the shortest judged window after the warm-up (3 minutes of 1 s samples: standard errors of

@@ -295,9 +295,16 @@ def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
     return rows
 
 
+#: where bench soak and bench peers read memory (Linux only)
+PROC_STATUS = Path("/proc/self/status")
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from agents import bench, rerun_view
 
+    if args.suite in ("soak", "peers") and not PROC_STATUS.exists():
+        raise ScenarioError(f"bench {args.suite} reads the processes' memory from /proc/<pid>/status, which "
+                            "this system does not have: run it on Linux")
     if args.rerun is not None:
         if args.suite != "soak":
             raise ScenarioError(f"--rerun: only the soak suite has a live view; drop it for {args.suite}")

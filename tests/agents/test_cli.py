@@ -97,3 +97,14 @@ def test_launch_and_replay_flags_fail_in_one_line(tmp_path):
     assert "only the soak suite" in _one_line_error("bench", "network", "--duration", "900")
     assert "at least 120 s" in _one_line_error("bench", "soak", "--duration", "30", "-o", str(tmp_path / "b.json"))
     assert not (tmp_path / "b.json").exists()
+
+
+def test_memory_benchmarks_without_proc_say_so_in_one_line(tmp_path, monkeypatch, capsys):
+    import agents.cli
+
+    monkeypatch.setattr(agents.cli, "PROC_STATUS", tmp_path / "no-proc" / "status")
+    for suite in ("soak", "peers"):
+        assert main(["bench", suite, "-o", str(tmp_path / "b.json")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "/proc" in err[0] and "Linux" in err[0], err
+    assert not (tmp_path / "b.json").exists()
