@@ -45,8 +45,8 @@ WARM_UP_S = 360.0
 #: the shortest judged window after the warm-up (3 minutes of 1 s samples: standard errors of
 #: about 5 to 15 KiB/min); a process that lives less past its warm-up is reported, not judged
 MIN_WINDOW_S = 180.0
-#: the shortest soak (``--duration``): the first minute of each process is its warm-up, and the
-#: verdict needs a second half after it with kills in it
+#: the shortest soak (``--duration``): kills every 30 s and slopes from each process's second
+#: minute on; the memory verdict needs ``WARM_UP_S + MIN_WINDOW_S`` (null in a shorter soak)
 MIN_DURATION_S = 120.0
 #: the watcher's sampling period. The resident sizes scatter by 95 to 195 KiB around their trend
 #: (soak E, 2026-12-16), nearly independently from one 5 s sample to the next for the agents and

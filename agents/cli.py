@@ -313,13 +313,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         except rerun_view.RerunModeError as exc:
             raise ScenarioError(str(exc)) from exc
     if args.duration is not None:
-        from agents.bench_soak import MIN_DURATION_S
+        from agents.bench_soak import MIN_DURATION_S, MIN_WINDOW_S, WARM_UP_S
 
         if args.suite != "soak":
             raise ScenarioError(f"--duration: only the soak suite runs for a chosen time; drop it for {args.suite}")
         if not args.duration >= MIN_DURATION_S:
-            raise ScenarioError(f"--duration {args.duration:g}: give at least {MIN_DURATION_S:g} s (the first minute "
-                                "of each process is its warm-up, and a kill comes every 30 s)")
+            raise ScenarioError(f"--duration {args.duration:g}: give at least {MIN_DURATION_S:g} s (a kill comes "
+                                f"every 30 s; the memory verdict needs {WARM_UP_S + MIN_WINDOW_S:g} s)")
     return bench.main(args)
 
 
