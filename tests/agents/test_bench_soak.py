@@ -33,7 +33,7 @@ def test_slopes_after_the_warm_up_see_a_ramp_a_plateau_and_ignore_young_processe
     assert fits["ramp@2"][1] < 1e-6 and 0 < fits["flat@1"][1] < 5  # no scatter / 40 KiB of it
 
 
-def test_a_leak_at_the_threshold_is_caught_through_the_soaks_scatter():
+def test_a_leak_at_twice_the_threshold_is_caught_through_the_soaks_scatter():
     """With the scatter of a live agent's RSS (standard deviation 195 KiB, the largest seen,
     independent from sample to sample), the shortest judged window gives a standard error of
     about 17 KiB/min: a process that grows at twice the threshold is judged not flat in every
