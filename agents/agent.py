@@ -3,21 +3,28 @@
     python -m agents.agent --rundir RUN --id I [--port P] --seed-port S --run-id R
 
 Reads RUN/scenario.toml and RUN/design.json, joins the run's Zenoh mesh, announces itself
-(liveliness) once it has estimated its clock's offset from the launcher's reference clock, waits for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute
-deadlines, no busy wait). Each tick it publishes its output y_k = C x_k, reads the neighbours'
-delayed outputs through delay lines and its own from its own history, computes
+(liveliness) once it has estimated its clock's offset from the launcher's reference clock, waits
+for the launcher's start time t0 and then ticks at t_k = t0 + k T (absolute deadlines, no busy
+wait). Each tick (:meth:`Agent.advance`, :meth:`Agent.control`) it publishes its output
+y_k = C x_k, reads the neighbours' delayed outputs through delay lines and its own from its own
+history, and computes u_k with the law's one step (:meth:`designer.laws.LinearDelayLaw.input`):
     u_k = -F0 x_k + F1' y_i(t_k - tau_ii) - G' z_k + v_i,  z_k = sum_j (y_i(t_k - tau_ij) - y_j(t_k - tau_ij))
-((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C), and integrates its plant exactly (zero-order
-hold) over the real elapsed time to the next tick (an overrun is counted and integrated over).
-A restarted agent (``--segment S``) rejoins a running run: t0 from the launcher's queryable, its plant
-from its last recorded state (its earlier processes' MCAPs, recovered), at the next tick ahead; its
-neighbours resume using it as soon as its samples arrive. If the launcher's liveliness token disappears (killed launcher) the agent stops within a tick and
-finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples used (sender, seq, sample time, age,
-target, value) and the tick timing. With ``[run] phase_stagger`` the agent's ticks are shifted by
-stagger * i / N of a period. About every 20 ms it also publishes a small telemetry message (input,
-delay ages) for the live Rerun view (agents.viewer), which no control law reads. Its report
-(RUN/agent-<i>.json) holds the counters per link, the CPU seconds and its own memory every 5 s
-(:mod:`agents.memory`: RSS and the live C heap, freed heap returned to the OS first).
+((3.58), (4.5), (5.9) on outputs: F1 = F1' C, G = G' C). The plant is integrated exactly (zero-order
+hold of the last input) from one tick to the next. ``[run] clock`` says which time a tick has:
+``deadline`` (the default) its deadline, whatever the load, so a late tick changes nothing in the
+dynamics and the run is the sampled-data model; ``wall`` the time the agent woke, so the last input
+holds over a late tick's real elapsed time and its sample is stamped then. Late ticks are counted
+either way.
+
+A restarted agent (``--segment S``) rejoins a running run: t0 from the launcher's queryable, its
+plant from its last recorded state, at the next tick ahead; its neighbours resume using it as soon
+as its samples arrive. If the launcher's liveliness token disappears (killed launcher) the agent
+stops within a tick and finishes its files. Every tick goes to RUN/agent-<i>.mcap with the samples
+used (sender, seq, sample time, age, target, value) and the tick timing. With ``[run]
+phase_stagger`` the agent's ticks are shifted by stagger * i / N of a period. About every 20 ms it
+also publishes a small telemetry message (position, input, delay ages) for the live Rerun view
+(agents.viewer), which no control law reads. Its report (RUN/agent-<i>.json) holds the counters
+per link, the CPU seconds and its own memory every 5 s (:mod:`agents.memory`).
 """
 
 from __future__ import annotations
@@ -26,34 +33,26 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from agents.designs import load_design
+from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from agents.recording import McapRecorder, segment_name
 from agents.simulate import link_delay_models
-from agents.launch import StartSignal, load_run_scenario
 from designer import graphs
 from designer.discretize import ZohPlant
+from designer.laws import LinearDelayLaw
 from zennet import codec, delay_models, jsonbytes, keys
 from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
 from zennet.session import (StopRequest, add_port_arguments, declare_reliable_publisher, install_signal_handlers,
                             open_session)
-
-
-def output_law(law, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(F1', G') with F1 = F1' C and G = G' C: the law acting on published outputs."""
-    out = []
-    for mat in (law.F1, law.G):
-        sol, *_ = np.linalg.lstsq(c.T, mat.T, rcond=None)
-        if np.max(np.abs(sol.T @ c - mat), initial=0.0) > 1e-9 * max(1.0, np.abs(mat).max(initial=0.0)):
-            raise ValueError("the control law uses more than the published output y = C x")
-        out.append(sol.T)
-    return out[0], out[1]
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -67,7 +66,255 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="restart count: a restarted agent rejoins the running run (files agent-<i>.r<S>.*)")
     p.add_argument("--clock-skew", type=float, default=0.0,
                    help="fault injection: this agent's local clock runs SKEW seconds ahead")
+    p.add_argument("--stall", default=None, metavar="SECONDS:EVERY",
+                   help="fault injection: sleep SECONDS inside every EVERY-th tick (a slow agent)")
     return p.parse_args(argv)
+
+
+@dataclass
+class Agent:
+    """One agent's loop state and its tick, apart from the network and the files: what the tick
+    reads (its delay lines, fed by the receiver) and what it computes (the sample it publishes,
+    the input it applies, the samples it used)."""
+
+    i: int
+    run: str
+    law: LinearDelayLaw  # on outputs (:meth:`LinearDelayLaw.on_outputs`)
+    plant: ZohPlant
+    c: np.ndarray
+    x: np.ndarray
+    lines: dict[int, DelayLine]  # neighbour j -> its delay line
+    own_line: DelayLine  # the agent's own output history, read at each link's delay
+    y_hist: dict[int, tuple[float, ...]]  # y_j(0): the history before t - tau reaches 0
+    offset: np.ndarray
+    u: np.ndarray = None
+    t_prev: float | None = None
+    missing: dict[int, int] = field(default_factory=dict)  # ticks whose z_i lacked neighbour j's term
+
+    def __post_init__(self) -> None:
+        self.u = np.zeros(self.offset.shape) if self.u is None else self.u
+        self.missing = {j: 0 for j in self.lines}
+
+    def advance(self, k: int, t: float, now: Callable[[], float]) -> codec.Sample:
+        """Integrate the plant to t (zero-order hold of the last input) and sample y = C x."""
+        if self.t_prev is not None:
+            self.x = self.plant.step(self.x, self.u, t - self.t_prev)
+        self.t_prev = t
+        sample = codec.Sample(self.run, self.i, k, t, k, tuple((self.c @ self.x).tolist()), now())
+        self.own_line.push(sample, t)
+        return sample
+
+    def control(self, t: float) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+        """(u, z, the samples used) at t from the delay lines; the caller holds the receiver's lock."""
+        i, used = self.i, []
+        z = np.zeros(self.c.shape[0])
+        for j, line in self.lines.items():
+            uj = _or_history(line.value_at(t), t, self.y_hist[j])
+            # own output at the same delayed time as the neighbour's: z_i of (3.56)
+            mine = _or_history(self.own_line.value_at(t, tau=uj.target, prune=False), t, self.y_hist[i])
+            if uj.value is not None and mine.value is not None:
+                z += np.subtract(mine.value, uj.value)
+            else:  # no usable sample (a dropped stale link, nothing arrived): the term is left out
+                self.missing[j] += 1
+            for who, got in ((j, uj), (i, mine)):
+                if got.value is not None:
+                    used.append(_used_record(who, got, t, j))
+        own_d = None
+        if self.law.uses_own:
+            got = _or_history(self.own_line.value_at(t, prune=False), t, self.y_hist[i])
+            if got.value is not None:
+                used.append(_used_record(i, got, t, "own"))
+                own_d = np.asarray(got.value)
+        self.u = self.law.input(self.x, z, own_d, self.offset)
+        return self.u, z, used
+
+
+def build_agent(rundir: Path, i: int, run: str):
+    """(scenario, the Agent of agent i) from the run directory's scenario.toml and design.json."""
+    scenario = load_run_scenario(rundir)
+    design = load_design(rundir / "design.json", scenario)
+    a, b, c = scenario.agent.A, scenario.agent.B, scenario.agent.C
+    law = design.law().on_outputs(c)
+    duration, period = scenario.run.duration, 1.0 / scenario.run.rate_hz
+    neighbours = graphs.neighbours(scenario.graph.laplacian, i)
+    per_link = link_delay_models(scenario, duration) if scenario.delay.per_link else None
+    d = scenario.delay
+
+    def line_for(j: int) -> DelayLine:
+        if design.design_tau is not None:  # chapter 5: the designed delay
+            delay = delay_models.FixedDelay(design.design_tau)
+        else:  # the same realisation as the reference simulator's
+            delay = per_link[(i, j)] if per_link else d.model(duration)
+        return DelayLine(delay, interpolate=d.interpolation == "linear", stale_after=d.stale_after or 10 * period,
+                         stale_policy=d.stale_policy, loss=d.loss if j != i else 0.0,
+                         seed=scenario.run.seed * 7919 + i * 101 + j)
+
+    x_init = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
+    # the history x_j(theta) = x_j(0) for theta < 0 (the thesis's convention, and the simulator's):
+    # every agent knows the initial states from the scenario, so no sample is needed for it
+    y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
+    agent = Agent(i, run, law, ZohPlant(a, b), c, x_init[i].copy(), {j: line_for(j) for j in neighbours},
+                  line_for(i), y_hist, law.offset(i))
+    return scenario, design, agent
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    install_signal_handlers()
+    rundir = Path(args.rundir)
+    scenario, design, agent = build_agent(rundir, args.id, args.run_id)
+    i, run = args.id, args.run_id
+    clock_box: list[RunClock] = []
+    receiver = Receiver(run, agent.lines, lambda: clock_box[0].now() if clock_box else None,
+                        dim=agent.c.shape[0])
+    stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0, "stopped": None, "run_clock": scenario.run.clock}
+    memory = MemoryMonitor().start()  # own memory every 5 s, freed C heap returned (the soak's evidence)
+    signal, stop, recorder, cpu0 = StartSignal(), None, None, None
+    with open_session(scenario.network.session_config(args.port, args.seed_port)) as session:
+        declared = _Declared(session, run, i, signal, receiver, list(agent.lines))
+        try:
+            clock = _join(session, args, signal, declared, stats)
+            if clock is None:
+                return 3
+            if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
+                agent.x, k_first = _resume_point(rundir, i, agent.x, clock.now(), 1.0 / scenario.run.rate_hz,
+                                                 scenario.run.phase(i, scenario.graph.n))
+                stats["rejoined_at_tick"] = k_first
+            else:
+                k_first = 0
+            # from here on SIGTERM/SIGINT end the loop between two ticks, never inside a write of the
+            # MCAP (a SystemExit there finishes a file whose index misses a chunk)
+            stop = StopRequest().install()
+            recorder = McapRecorder(rundir / segment_name(i, args.segment, "mcap"), "live", run, [i],
+                                    scenario.source, design.document,
+                                    clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
+            _warm_up(agent, 1.0 / scenario.run.rate_hz, run)
+            clock_box.append(clock)
+            cpu0 = time.process_time()  # the run's CPU, from t0 on
+            _loop(agent, scenario, clock, k_first, declared, receiver.lock, recorder, signal, stop, stats,
+                  _stall(args.stall))
+        finally:
+            stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
+            code = _finish(rundir, args, agent, receiver, recorder, declared, memory, stats)
+    if code:
+        return code
+    return 0 if stop is None or stop.exit_code is None else stop.exit_code
+
+
+class _Declared:
+    """The agent's Zenoh entities: start signal, neighbour subscribers, output and telemetry publishers,
+    and (once the clock is known) its liveliness token."""
+
+    def __init__(self, session, run: str, i: int, signal: StartSignal, receiver: Receiver, neighbours: list[int]):
+        self.start = signal.declare(session, run)
+        self.subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
+        self.pub = declare_reliable_publisher(session, keys.output(run, i))
+        self.tele = session.declare_publisher(keys.telemetry(run, i))
+        self.token = None
+
+    def undeclare(self) -> None:
+        for entity in [*self.subs, *self.start, self.pub, self.tele] + ([self.token] if self.token else []):
+            entity.undeclare()
+
+
+def _join(session, args, signal: StartSignal, declared: _Declared, stats: dict) -> RunClock | None:
+    """The run clock: the offset from the launcher's reference clock, liveliness, t0 (None: timed out)."""
+    i, run = args.id, args.run_id
+    try:  # the launcher's reference clock: run time is the same on every host up to the estimate's bound
+        est = offset_with_retry(session, run, RunClock(t0=0.0, offset=args.clock_skew),
+                                attempts=max(1, int(args.start_timeout / 4.2)))
+    except TimeoutError:
+        print(f"agent {i}: no reference clock from the launcher within {args.start_timeout} s", file=sys.stderr)
+        return None
+    stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
+    declared.token = session.liveliness().declare_token(keys.alive(run, i))
+    if not signal.wait(session, run, args.start_timeout):
+        print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
+        return None
+    est = _calmer_estimate(session, run, args.clock_skew, est)
+    stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
+    return RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
+
+
+def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Declared, lock, recorder,
+          signal: StartSignal, stop: StopRequest, stats: dict, stall) -> None:
+    """The ticks from k_first to the end of the run, or until asked to stop."""
+    rate, i = scenario.run.rate_hz, agent.i
+    period, phase = 1.0 / rate, scenario.run.phase(i, scenario.graph.n)
+    wall = scenario.run.clock == "wall"
+    every, pos = telemetry_every(rate), list(scenario.agent.positions)
+    for k in range(k_first, int(round(scenario.run.duration * rate)) + 1):
+        if stop.is_set():
+            stats["stopped"] = stop.name  # asked to (the launcher at the end, Ctrl-C)
+            break
+        if signal.launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
+            stats["stopped"] = "launcher lost"
+            print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
+            break
+        deadline = k * period + phase
+        wait = clock.to_local(deadline) - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        wake = clock.now()
+        late = wake - deadline > 0.5 * period
+        if late:
+            stats["late_ticks"] += 1
+            stats["max_overrun_s"] = max(stats["max_overrun_s"], wake - deadline)
+        if stall is not None:
+            stall(k)
+        t = wake if wall and k > k_first else deadline
+        sample = agent.advance(k, t, clock.now)
+        declared.pub.put(codec.encode(sample))
+        with lock:
+            u, z, used = agent.control(t)
+        try:
+            recorder.tick(i, k, t, agent.x, u, z, used, timing={"deadline": deadline, "wake": wake, "late": bool(late)})
+        except OSError as exc:  # a full disk: stop; what is on disk stays readable (recovery)
+            stats["stopped"] = f"recording failed: {exc.strerror or exc}"
+            print(f"agent {i}: cannot write {recorder.path.name} ({exc.strerror or exc}); stopping at tick {k}",
+                  file=sys.stderr)
+            break
+        stats["ticks"] += 1
+        if k % every == 0:
+            ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
+            declared.tele.put(jsonbytes.dumps({"agent": i, "k": k, "t": t, "p": agent.x[pos].tolist(),
+                                               "u": u.tolist(), "ages": ages, "late_ticks": stats["late_ticks"]}))
+
+
+def _finish(rundir: Path, args, agent: Agent, receiver: Receiver, recorder, declared: _Declared,
+            memory: MemoryMonitor, stats: dict) -> int:
+    """Finish the MCAP, undeclare, write the counters (agent-<i>.json); a non-zero code on failure."""
+    i = args.id
+    code = 4 if stats["stopped"] and stats["stopped"].startswith("recording failed") else 0
+    if recorder is not None:
+        try:
+            recorder.close()
+        except OSError as exc:
+            print(f"agent {i}: cannot finish {recorder.path.name} ({exc.strerror or exc}); "
+                  "zennet replay recovers it up to its last complete chunk", file=sys.stderr)
+    declared.undeclare()
+    memory.stop()
+    report = {"id": i, **stats, "memory": memory.summary(), "drops": dict(receiver.drops),
+              "links": {str(j): {**agent.lines[j].counters, "missing": agent.missing[j]} for j in agent.lines}}
+    try:
+        (rundir / segment_name(i, args.segment, "json")).write_text(json.dumps(report))
+    except OSError as exc:
+        print(f"agent {i}: cannot write its counters ({exc.strerror or exc})", file=sys.stderr)
+        return 4
+    return code
+
+
+def _stall(spec: str | None) -> Callable[[int], None] | None:
+    """Fault injection: ``SECONDS:EVERY`` sleeps SECONDS inside every EVERY-th tick."""
+    if spec is None:
+        return None
+    seconds, every = spec.split(":")
+    seconds, every = float(seconds), int(every)
+
+    def stall(k: int) -> None:
+        if k > 0 and k % every == 0:
+            time.sleep(seconds)
+    return stall
 
 
 def _calmer_estimate(session, run: str, skew: float, est):
@@ -83,183 +330,6 @@ def _calmer_estimate(session, run: str, skew: float, est):
     return again if again.error_bound < est.error_bound else est
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    install_signal_handlers()
-    rundir = Path(args.rundir)
-    scenario = load_run_scenario(rundir)
-    design = load_design(rundir / "design.json", scenario)
-    i, run = args.id, args.run_id
-    law = design.law()
-    a, b, c = scenario.agent.A, scenario.agent.B, scenario.agent.C
-    f1_out, g_out = output_law(law, c)
-    uses_own = bool(np.any(f1_out))  # F1 != 0: the law reads the agent's own delayed output
-    offset = np.zeros(b.shape[1]) if law.offsets is None else np.asarray(law.offsets[i], float)
-    rate = scenario.run.rate_hz
-    period = 1.0 / rate
-    duration = scenario.run.duration
-    neighbours = graphs.neighbours(scenario.graph.laplacian, i)
-    fixed_tau = design.design_tau
-    interpolate = scenario.delay.interpolation == "linear"
-    stale_after = scenario.delay.stale_after or 10 * period
-
-    per_link = link_delay_models(scenario, duration) if scenario.delay.per_link else None
-
-    def line_for(j: int) -> DelayLine:
-        if fixed_tau is not None:  # chapter 5: the designed delay
-            delay = delay_models.FixedDelay(fixed_tau)
-        else:  # the same realisation as the reference simulator's
-            delay = per_link[(i, j)] if per_link else scenario.delay.model(duration)
-        return DelayLine(delay, interpolate=interpolate, stale_after=stale_after,
-                         stale_policy=scenario.delay.stale_policy,
-                         loss=scenario.delay.loss if j != i else 0.0, seed=scenario.run.seed * 7919 + i * 101 + j)
-
-    lines = {j: line_for(j) for j in neighbours}
-    missing = {j: 0 for j in neighbours}  # ticks whose z_i lacked neighbour j's term
-    own_line = line_for(i)  # the agent's own history, fed every tick, read at each link's delay
-    x_init = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
-    x = x_init[i].copy()
-    # the history x_j(theta) = x_j(0) for theta < 0 (the thesis's convention, and the simulator's):
-    # every agent knows the initial states from the scenario, so no sample is needed for it
-    y_hist = {j: tuple(float(v) for v in c @ x_init[j]) for j in [*neighbours, i]}
-    plant = ZohPlant(a, b)
-    signal = StartSignal()
-    clock_box: list[RunClock] = []
-
-    receiver = Receiver(run, lines, lambda: clock_box[0].now() if clock_box else None, dim=c.shape[0])
-    lock = receiver.lock
-
-    net = scenario.network.session_config(args.port, args.seed_port)
-    stats = {"ticks": 0, "late_ticks": 0, "max_overrun_s": 0.0, "stopped": None}
-    phase = scenario.run.phase(i, scenario.graph.n)
-    every = telemetry_every(rate)
-    pos = list(scenario.agent.positions)
-    cpu0 = None
-    memory = MemoryMonitor().start()  # own memory every 5 s, freed C heap returned (the soak's evidence)
-    with open_session(net) as session:
-        start_subs = signal.declare(session, run)
-        subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
-        pub = declare_reliable_publisher(session, keys.output(run, i))
-        tele = session.declare_publisher(keys.telemetry(run, i))
-        recorder = token = stop = None
-        try:
-            # the launcher's reference clock: run time is the same on every host up to the estimate's bound
-            try:
-                est = offset_with_retry(session, run, RunClock(t0=0.0, offset=args.clock_skew),
-                                        attempts=max(1, int(args.start_timeout / 4.2)))
-            except TimeoutError:
-                print(f"agent {i}: no reference clock from the launcher within {args.start_timeout} s", file=sys.stderr)
-                return 3
-            stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
-            token = session.liveliness().declare_token(keys.alive(run, i))
-            if not signal.wait(session, run, args.start_timeout):
-                print(f"agent {i}: no start from the launcher within {args.start_timeout} s", file=sys.stderr)
-                return 3
-            est = _calmer_estimate(session, run, args.clock_skew, est)
-            stats["clock_offset_s"], stats["clock_error_bound_s"] = est.offset, est.error_bound
-            clock = RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
-            k_first = 0
-            if args.segment > 0:  # rejoin: the plant goes on from its last recorded state, at the next tick
-                x, k_first = _resume_point(rundir, i, x, clock.now(), period, phase)
-                stats["rejoined_at_tick"] = k_first
-            # from here on SIGTERM/SIGINT end the loop between two ticks, never inside a write of the
-            # MCAP (a SystemExit there finished files whose index missed a chunk: seen in CI)
-            stop = StopRequest().install()
-            recorder = McapRecorder(rundir / segment_name(i, args.segment, "mcap"), "live", run, [i], scenario.source,
-                                    design.document, clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
-            _warm_up(plant, x, b.shape[1], period, codec.Sample(run, i, 0, 0.0, 0, tuple(c @ x), 0.0))
-            clock_box.append(clock)
-            cpu0 = time.process_time()  # the run's CPU, from t0 on
-            steps = int(round(duration * rate))
-            t_prev = k_first * period + phase
-            u = np.zeros(b.shape[1])
-            for k in range(k_first, steps + 1):
-                if stop.is_set():
-                    stats["stopped"] = stop.name  # asked to (the launcher at the end, Ctrl-C)
-                    break
-                if signal.launcher_gone.is_set():  # nobody would stop us or collect the run: end cleanly
-                    stats["stopped"] = "launcher lost"
-                    print(f"agent {i}: the launcher is gone (liveliness); stopping at tick {k}", file=sys.stderr)
-                    break
-                deadline = k * period + phase
-                wait = clock.to_local(deadline) - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                wake = clock.now()
-                late = wake - deadline > 0.5 * period
-                if late:
-                    stats["late_ticks"] += 1
-                    stats["max_overrun_s"] = max(stats["max_overrun_s"], wake - deadline)
-                t = deadline
-                if k > k_first:  # integrate the plant over the real elapsed step (ZOH of the last input)
-                    x = plant.step(x, u, t - t_prev)
-                t_prev = t
-                y = c @ x
-                sample = codec.Sample(run, i, k, t, k, tuple(float(v) for v in y), clock.now())
-                pub.put(codec.encode(sample))
-                own_line.push(sample, t)
-                used = []
-                z = np.zeros(c.shape[0])
-                with lock:
-                    for j in neighbours:
-                        uj = _or_history(lines[j].value_at(t), t, y_hist[j])
-                        # own output at the same delayed time as the neighbour's: z_i of (3.56)
-                        mine = _or_history(own_line.value_at(t, tau=uj.target, prune=False), t, y_hist[i])
-                        if uj.value is not None and mine.value is not None:
-                            z += np.asarray(mine.value) - np.asarray(uj.value)
-                        else:  # no usable sample (a dropped stale link, nothing arrived): the term is left out
-                            missing[j] += 1
-                        for who, got in ((j, uj), (i, mine)):
-                            if got.value is not None:
-                                used.append(_used_record(who, got, t, j))
-                own_d = _or_history(own_line.value_at(t, prune=False), t, y_hist[i])
-                if own_d.value is not None and uses_own:
-                    used.append(_used_record(i, own_d, t, "own"))
-                u = -law.F0 @ x - g_out @ z + offset
-                if own_d.value is not None:
-                    u = u + f1_out @ np.asarray(own_d.value)
-                try:
-                    recorder.tick(i, k, t, x, u, z, used,
-                                  timing={"deadline": deadline, "wake": wake, "late": bool(late)})
-                except OSError as exc:  # a full disk: stop; what is on disk stays readable (recovery)
-                    stats["stopped"] = f"recording failed: {exc.strerror or exc}"
-                    print(f"agent {i}: cannot write {recorder.path.name} ({exc.strerror or exc}); stopping at tick {k}",
-                          file=sys.stderr)
-                    break
-                stats["ticks"] += 1
-                if k % every == 0:
-                    ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
-                    tele.put(jsonbytes.dumps({"agent": i, "k": k, "t": t, "p": x[pos].tolist(), "u": u.tolist(),
-                                              "ages": ages, "late_ticks": stats["late_ticks"]}))
-        finally:
-            if recorder is not None:
-                try:
-                    recorder.close()
-                except OSError as exc:
-                    print(f"agent {i}: cannot finish {recorder.path.name} ({exc.strerror or exc}); "
-                          "zennet replay recovers it up to its last complete chunk", file=sys.stderr)
-            for s in subs:
-                s.undeclare()
-            for s in start_subs:
-                s.undeclare()
-            pub.undeclare()
-            tele.undeclare()
-            if token is not None:
-                token.undeclare()
-            stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
-            memory.stop()
-            report = {"id": i, **stats, "memory": memory.summary(), "drops": dict(receiver.drops),
-                      "links": {str(j): {**lines[j].counters, "missing": missing[j]} for j in neighbours}}
-            try:
-                (rundir / segment_name(i, args.segment, "json")).write_text(json.dumps(report))
-            except OSError as exc:
-                print(f"agent {i}: cannot write its counters ({exc.strerror or exc})", file=sys.stderr)
-                return 4
-    if stats["stopped"] and stats["stopped"].startswith("recording failed"):
-        return 4
-    return 0 if stop is None or stop.exit_code is None else stop.exit_code
-
-
 def _resume_point(rundir: Path, i: int, x0: np.ndarray, now: float, period: float,
                   phase: float) -> tuple[np.ndarray, int]:
     """The last state recorded by this agent's earlier processes (recovered if they were killed),
@@ -273,11 +343,11 @@ def _resume_point(rundir: Path, i: int, x0: np.ndarray, now: float, period: floa
     return x, int(np.ceil((now + 0.5 - phase) / period))
 
 
-def _warm_up(plant: ZohPlant, x: np.ndarray, m: int, period: float, sample) -> None:
+def _warm_up(agent: Agent, period: float, run: str) -> None:
     """Before t0: the first-call costs (the step's matrix exponential, the encoder) off the clock."""
-    plant.step(x, np.zeros(m), period)
-    codec.encode(sample)
-    jsonbytes.dumps({"warm": x.tolist()})
+    agent.plant.step(agent.x, agent.u, period)
+    codec.encode(codec.Sample(run, agent.i, 0, 0.0, 0, tuple(agent.c @ agent.x), 0.0))
+    jsonbytes.dumps({"warm": agent.x.tolist()})
 
 
 def telemetry_every(rate_hz: float, view_hz: float = 50.0) -> int:

@@ -14,7 +14,7 @@ import numpy as np
 
 from designer import graphs
 from designer.delay_bounds import NetworkDelayTest, exact_margin, lmi_delay_bound
-from designer.design import Chapter3Spec, design_chapter3
+from designer.distributed_lqr import Chapter3Spec, design_chapter3
 from designer.modal import ModalSystem
 from designer.models import MODELS
 
@@ -77,7 +77,7 @@ def bench_modal_vs_network(quick: bool, say) -> dict:
         say(f"  {key:16s} {row['mode']:9s} modal {row['modal_s']:8.3f} s  network {row['network_s']:8.2f} s"
             f"  ratio {row['ratio']:7.1f}x  bounds {_f(row['bound_modal'])} / {_f(row['bound_network'])}")
     return {"thesis_table_3_3_seconds": thesis_seconds, "exact_margin": exact, "tolerance": tol,
-            "bounds_full_design": full.delay_bounds(spec), "rows": rows}
+            "bounds_full_design": full.delay_bounds(), "rows": rows}
 
 
 def modal_dof(system: ModalSystem, method: str, n_parts: int) -> int:
@@ -96,7 +96,7 @@ def bench_scaling(quick: bool, say) -> list[dict]:
         t0 = time.perf_counter()
         d = design_chapter3(spec)
         seconds = time.perf_counter() - t0
-        bounds = d.delay_bounds(spec)
+        bounds = d.delay_bounds()
         rows.append({"n": n, "seconds": seconds, "timings": d.timings, "bounds": bounds,
                      "certificate": d.certificate, "distinct_modes": len(d.spectrum.values),
                      "cost_bound": d.cost_bound, "cost_closed_loop": d.cost_closed_loop})
@@ -109,7 +109,7 @@ def bench_scaling(quick: bool, say) -> list[dict]:
 
 def _chapter5_spec(case: str, evals: int):
     from designer.chapter5 import OutputPlant
-    from designer.output_feedback_design import Chapter5Spec
+    from designer.output_feedback import Chapter5Spec
 
     a, b = MODELS["double_integrator_2d_xv"]()
     c = np.eye(4)[[0, 2]]
@@ -128,7 +128,7 @@ def _chapter5_spec(case: str, evals: int):
 def bench_chapter5(quick: bool, say) -> dict:
     """Prop. 5.3.1 check time; best objective against evaluations; certified vs exact decay rate."""
     from designer import chapter5 as c5
-    from designer.output_feedback_design import design_chapter5
+    from designer.output_feedback import design_chapter5
 
     spec = _chapter5_spec("B", 1)
     eig = c5.modal_eigenvalues(graphs.spectrum(spec.laplacian, "ring").values, spec.beta)
@@ -153,7 +153,7 @@ def bench_chapter5(quick: bool, say) -> dict:
     cases = {}
     for case, budget in (("A", 300 if quick else 1000), ("B", 600 if quick else 3000)):
         t0 = time.perf_counter()
-        doc = design_chapter5(_chapter5_spec(case, budget))
+        doc = design_chapter5(_chapter5_spec(case, budget)).to_dict()
         seconds = time.perf_counter() - t0
         best, curve = float("inf"), []
         for i, e in enumerate(doc["evaluation_log"], start=1):
@@ -173,7 +173,8 @@ def bench_chapter5(quick: bool, say) -> dict:
 
 def bench_simulator(quick: bool, say) -> list[dict]:
     """Simulated seconds per wall second of the reference simulator, ring of N, dt = 1 ms."""
-    from designer.simulate import DelayInput, LinearDelayLaw, simulate
+    from designer.laws import LinearDelayLaw
+    from designer.simulator import DelayInput, simulate_law
 
     spec = _thesis_spec(5)
     d = design_chapter3(replace(spec, analysis_methods=()))
@@ -185,7 +186,7 @@ def bench_simulator(quick: bool, say) -> list[dict]:
         x0[:, :2] = np.random.default_rng(1).uniform(-5, 5, (n, 2))
         duration = 10.0 if n <= 50 else (1.0 if quick else 2.0)
         t0 = time.perf_counter()
-        simulate(spec.A, spec.B, law, lap, x0, duration, 1e-3, DelayInput.fixed(0.14))
+        simulate_law(spec.A, spec.B, law, lap, x0, duration, 1e-3, DelayInput.fixed(0.14))
         wall = time.perf_counter() - t0
         rows.append({"n": n, "simulated_s": duration, "wall_s": wall, "sim_s_per_wall_s": duration / wall})
         say(f"  N = {n:4d}: {duration:g} s simulated in {wall:.2f} s -> {duration / wall:.1f} sim-s per wall-s")

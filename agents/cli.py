@@ -9,69 +9,37 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.launch import LaunchError
+from agents.methods import family
 from agents.progress import Progress
 from agents.scenario import ScenarioError, apply_overrides, load
-from designer.delay_bounds import SoundnessError
-from designer.chapter4 import Chapter4Infeasible
-from designer.chapter5 import SearchFailed
-from designer.distributed_gain import DesignInfeasible
-from designer.lqr import ModelError
-from designer.simulate import SimulationError
+from designer.errors import ZennetError
 
 EXIT_USAGE = 2
 
 
 def _write_text(path: Path, text: str) -> None:
-    """Write a run file; a failure names the file (a full disk, a read-only directory)."""
-    try:
-        path.write_text(text)
-    except OSError as exc:
-        raise OSError(exc.errno, exc.strerror, str(path)) from exc
+    """Write a run file whole (atomically); a failure names the file (a full disk, a read-only directory)."""
+    from agents.files import write_text
+
+    write_text(path, text)
 
 
 def _fmt(x: object, digits: int = 4) -> str:
     if x is None:
         return "-"
-    if isinstance(x, str):
-        return x
+    if isinstance(x, (str, bool)):
+        return str(x)
     return f"{x:.{digits}f}"
 
 
+def _show(x: object) -> str:
+    """A design figure: six significant digits."""
+    return x if isinstance(x, str) else ("-" if x is None else f"{x:.6g}")
+
+
 def design_table(doc: dict) -> str:
-    """The short table printed by ``zennet design``."""
-    if doc["method"] == "delayed_output_feedback":
-        interval = doc["stable_tau_interval"]
-        rows = [("case", doc["case"]), ("k1, k2", f"{doc['k1']:.4f}, {doc['k2']:.4f}"),
-                ("tau [s]", _fmt(doc["tau"])), ("objective", _fmt(doc["objective"], 4)),
-                ("alpha certified (Prop. 5.3.1)", _fmt(doc["alpha_certified"])),
-                ("alpha certified, max at these gains", _fmt(doc["alpha_certified_max"])),
-                ("alpha exact (decay rate)", _fmt(doc["alpha_exact"])),
-                ("stable for fixed tau in [s]", "-" if interval is None else f"[{interval[0]:.4f}, {interval[1]:.4f}]"),
-                ("evaluations", str(doc["evaluations"]))]
-        if "lmi_design" in doc:
-            lmi = doc["lmi_design"]
-            rows.append(("LMI-objective design (k1, k2, tau, alpha)",
-                         f"{lmi['k1']:.4f}, {lmi['k2']:.4f}, {lmi['tau']:.4f}, {lmi['alpha']:.4f}"))
-        return _table_text(rows)
-    if doc["method"] != "lqr_two_step":
-        rows = [("K", np.array2string(np.asarray(doc["K"]), precision=4).replace("\n", "")),
-                ("cost bound", _fmt(doc["cost_bound"], 3))]
-        rows += [(("exact delay margin" if k == "exact" else f"delay bound {k}") + " [s]", _fmt(v))
-                 for k, v in doc["delay_bounds"].items() if v is not None]
-        return _table_text(rows)
-    rows = [
-        ("node LQR cost Trace(P)", _fmt(doc["node_cost"], 2)),
-        ("Phi", ", ".join(f"{v:.4f}" for v in _diag(doc["Phi"]))),
-        ("cost bound (Thm 3.3.1)", _fmt(doc["cost_bound"], 2)),
-        ("Trace(Ps) closed loop", _fmt(doc["cost_closed_loop"], 2)),
-        ("Trace(P*) centralised", _fmt(doc["cost_centralized"], 2)),
-        ("Trace(Pk) Borrelli-Keviczky", _fmt(doc["cost_borrelli_keviczky"], 2)),
-    ]
-    for key, val in doc["delay_bounds"].items():
-        label = {"exact": "exact delay margin"}.get(key, f"delay bound {key}")
-        rows.append((label + " [s]", _fmt(val)))
-    return _table_text(rows)
+    """The short table printed by ``zennet design``: the method's rows (:mod:`agents.methods`)."""
+    return _table_text([(label, _show(v)) for label, v in family(doc["method"]).rows(doc)])
 
 
 def _table_text(rows: list[tuple[str, object]]) -> str:
@@ -79,21 +47,15 @@ def _table_text(rows: list[tuple[str, object]]) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
-def _diag(m: list[list[float]]) -> list[float]:
-    return [m[i][i] for i in range(min(len(m), len(m[0])))]
-
-
 def cmd_design(args: argparse.Namespace) -> int:
-    from agents.designs import run_design
+    from agents.designs import run_design, write_design
 
     scenario = load(args.config)
     progress = Progress(verbose=args.verbose, quiet=args.quiet)
     doc = run_design(scenario, progress)
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2) + "\n")
-    tmp.replace(out)  # atomic: a crash never leaves a half-written design.json
+    write_design(out, doc)  # atomic: a crash never leaves a half-written design.json
     progress.clear()
     if not args.quiet:
         print(f"{scenario.name}: {scenario.graph.n} agents, {scenario.graph.topology}, {doc['method']}")
@@ -171,10 +133,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau), ("agents", args.agents),
                                    ("rate_hz", args.rate), ("connect", args.network)) if v is not None}
     scenario = apply_overrides(load(args.config), overrides)
-    try:
-        rerun_view.parse_mode(args.rerun)
-    except rerun_view.RerunModeError as exc:
-        raise ScenarioError(str(exc)) from exc
+    rerun_view.parse_mode(args.rerun)  # a bad mode: one line, before anything starts
     only = _agent_list(args.only_agents, scenario.graph.n)
     if (only is not None or args.join) and not args.run_id:
         raise ScenarioError("--run-id: runs split across launchers need the same --run-id on each")
@@ -223,9 +182,17 @@ def _report_table(report: dict) -> str:
     if viewer not in (None, 0):  # the view only: the checks rest on the MCAP files
         rows.append(("live view", f"the viewer exited with {viewer}: run.rrd may end early; "
                                   "zennet replay RUN --rerun save rebuilds the view"))
-    failed = [k for k, ok in report["checks"].items() if not ok]
-    rows.append(("verified", report["verified"] if not failed else f"False (failed: {', '.join(failed)})"))
+    rows.append(("verified", verdict_text(report)))
     return _table_text(rows)
+
+
+def verdict_text(report: dict) -> str:
+    """"True", or "False" with the checks that failed and those that could not be judged."""
+    failed = [k for k, ok in report["checks"].items() if ok is False]
+    unjudged = [k for k, ok in report["checks"].items() if ok is None]
+    notes = ([f"failed: {', '.join(failed)}"] if failed else []) + ([f"not judged: {', '.join(unjudged)}"]
+                                                                    if unjudged else [])
+    return str(report["verified"]) + (f" ({'; '.join(notes)})" if notes else "")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -238,10 +205,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ScenarioError("replay: say what to do: --verify, --rerun save|spawn|connect=URL, or both")
     code = 0
     if args.rerun is not None:
-        try:
-            mode = rerun_view.parse_mode(args.rerun)
-        except rerun_view.RerunModeError as exc:
-            raise ScenarioError(str(exc)) from exc
+        mode = rerun_view.parse_mode(args.rerun)
         out = Path(args.output) if args.output else rundir / "replay.rrd"
         rows = replay_to_rerun(rundir, mode, out)
         print(f"replayed {len(rows)} entities ({sum(rows.values())} rows) to {out if mode.kind != 'off' else 'nowhere'}")
@@ -308,10 +272,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.rerun is not None:
         if args.suite != "soak":
             raise ScenarioError(f"--rerun: only the soak suite has a live view; drop it for {args.suite}")
-        try:
-            rerun_view.parse_mode(args.rerun)
-        except rerun_view.RerunModeError as exc:
-            raise ScenarioError(str(exc)) from exc
+        rerun_view.parse_mode(args.rerun)
     if args.duration is not None:
         from agents.bench_soak import MIN_DURATION_S, MIN_WINDOW_S, WARM_UP_S
 
@@ -392,21 +353,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as exc:
-        print(f"zennet: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (ModelError, DesignInfeasible, Chapter4Infeasible, SearchFailed) as exc:
-        print(f"zennet: design failed: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except SimulationError as exc:
-        print(f"zennet: simulation failed: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except LaunchError as exc:
-        print(f"zennet: launch failed: {exc}", file=sys.stderr)
-        return 1
-    except SoundnessError as exc:
-        print(f"zennet: internal error (please report): {exc}", file=sys.stderr)
-        return 3
+    except ZennetError as exc:  # every error zennet reports: one line, its label and exit code
+        print(f"zennet: {exc.label}: {exc}", file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:
         print("zennet: interrupted", file=sys.stderr)
         return 130

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from designer.simulate import Trajectory  # noqa: E402
+from designer.simulator import Trajectory  # noqa: E402
 
 
 def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, title: str,

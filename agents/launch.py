@@ -28,6 +28,7 @@ from pathlib import Path
 from agents import rerun_view
 from agents.memory import AllocatorError, allocator_env
 from agents.scenario import Scenario
+from designer.errors import ZennetError
 from zennet import keys
 from zennet.clock import RunClock, serve_clock
 from zennet.session import free_port, install_signal_handlers, open_session
@@ -36,8 +37,11 @@ START_MARGIN = 0.5  # seconds between the barrier and t0
 STOP_GRACE = 5.0  # seconds an agent has to exit after SIGTERM
 
 
-class LaunchError(RuntimeError):
+class LaunchError(ZennetError, RuntimeError):
     """The run could not start or finish (names the log to read)."""
+
+    label = "launch failed"
+    exit_code = 1
 
 
 def start_payload(t0: float) -> bytes:

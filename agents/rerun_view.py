@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.fields import ScenarioError
+
 VIEW_HZ = 50.0
 LIVE_FLUSH_S = 1.0  # the live view's rows go out as columns this often (s)
 TRAIL_SECONDS = 3.0
@@ -32,7 +34,7 @@ APP_ID = "zennet"
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 
 
-class RerunModeError(ValueError):
+class RerunModeError(ScenarioError):
     """A --rerun value that cannot be used (names the fix)."""
 
 

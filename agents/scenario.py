@@ -6,7 +6,6 @@ and how to fix it. Unknown keys are errors (a typo must not silently fall back t
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,31 +13,23 @@ from typing import Any
 
 import numpy as np
 
+from agents import methods
+from agents.fields import (ScenarioError, choice, flag, integer, interval, matrix, no_unknown, number,  # noqa: F401
+                           positive, section)
+from agents.methods import DesignSection
 from designer import graphs
-from designer.models import MODEL_POSITIONS, MODELS
-from designer.design import DELAY_METHODS, Chapter3Spec
+from designer.delay_bounds import CERTIFICATES, DELAY_METHODS
+from designer.distributed_lqr import Chapter3Spec
 from designer.lqr import controllable
+from designer.models import MODEL_POSITIONS, MODELS
 
 MAX_FILE_BYTES = 1 << 20
 #: graph.n and --agents: dense N x N Laplacians; 5000 agents are 200 MB (benchmarked), 10^9 would not fit
 MAX_AGENTS = 5000
-CHAPTER4_METHODS = ("delay_independent", "delay_dependent_fixed", "delay_dependent_varying")
-DESIGN_METHODS = ("lqr_two_step",) + CHAPTER4_METHODS + ("delayed_output_feedback",)
-DESIGN_KEYS = {
-    "lqr_two_step": ("Q1", "Q2", "R", "vertices"),
-    "delay_independent": ("Q", "R", "H", "tau"),
-    "delay_dependent_fixed": ("Q", "R", "H", "tau", "alpha0", "alpha1", "search_alpha"),
-    "delay_dependent_varying": ("Q", "R", "H", "tau_max"),
-    "delayed_output_feedback": ("beta", "formation", "case", "alpha", "k1", "k2", "tau", "weights",
-                                "max_evaluations", "n_parts", "objective"),
-}
-CERTIFICATES = ("modal", "vertices", "network")
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used; the message names the field and the fix."""
-
-
+#: [run] clock of a live run: "deadline" integrates each tick at its deadline (the sampled-data
+#: model, reproducible whatever the load); "wall" at the time the agent woke (what a loaded
+#: computer does to its plant)
+CLOCKS = ("deadline", "wall")
 
 
 @dataclass(frozen=True)
@@ -55,19 +46,6 @@ class Graph:
     n: int
     topology: str
     laplacian: np.ndarray
-
-
-@dataclass(frozen=True)
-class DesignSection:
-    """[design]: Q1, Q2, R weigh the cost (for chapter 4, Q1 = Q and Q2 = 0: the cost (4.16));
-    ``extra`` holds the method's other validated keys (H, tau, formation, bounds, ...)."""
-
-    method: str
-    Q1: np.ndarray
-    Q2: np.ndarray
-    R: np.ndarray
-    vertices: bool
-    extra: dict
 
 
 @dataclass(frozen=True)
@@ -114,6 +92,7 @@ class RunSection:
     initial_spread: float
     rate_hz: float
     phase_stagger: float = 0.0  # live runs: agent i ticks at t0 + (k + stagger * i / N) T
+    clock: str = "deadline"  # live runs: "deadline" (each tick at its deadline) or "wall" (at its wake)
 
     def phase(self, agent: int, n_agents: int) -> float:
         """The tick phase of one agent in seconds, in [0, T)."""
@@ -169,37 +148,6 @@ class Scenario:
     base_dir: Path = Path(".")
     network: NetworkSection = NetworkSection()
 
-    def design_spec(self):
-        """The designer input for this scenario's method."""
-        method = self.design.method
-        if method == "lqr_two_step":
-            return self.chapter3_spec()
-        if method in CHAPTER4_METHODS:
-            from designer.delay_dependent_design import Chapter4Spec
-
-            x = self.design.extra
-            return Chapter4Spec(
-                method=method, A=self.agent.A, B=self.agent.B, H=x["H"], Q=self.design.Q1, R=self.design.R,
-                laplacian=self.graph.laplacian, topology=self.graph.topology, tau=x.get("tau", 0.1),
-                tau_max=x.get("tau_max", 0.1), alpha0=x.get("alpha0", 3.0), alpha1=x.get("alpha1", 3.0),
-                search_alpha=x.get("search_alpha", False),
-                analysis_methods=self.analysis.methods if self.analysis.given else ("exact",),
-                n_parts=self.analysis.n_parts, tol=self.analysis.tol,
-                certificate=self.analysis.certificate or "modal")
-        from designer.chapter5 import OutputPlant
-        from designer.output_feedback_design import Chapter5Spec
-
-        x = self.design.extra
-        bounds = {"k1": x["k1"], "k2": x["k2"], "tau": x["tau"]}
-        if x["case"] == "B":
-            bounds["alpha"] = x["alpha"]
-        return Chapter5Spec(
-            plant=OutputPlant(self.agent.A, self.agent.B, self.agent.C), laplacian=self.graph.laplacian,
-            formation=self.formation_states(), beta=x["beta"], case=x["case"], bounds=bounds,
-            alpha=x["alpha"] if x["case"] == "A" else None, weights=x["weights"],
-            max_evaluations=x["max_evaluations"], n_parts=x["n_parts"], objective=x["objective"],
-            topology=self.graph.topology)
-
     def data_files(self) -> list[str]:
         """Files the scenario names, relative to its directory (validated to stay inside it)."""
         import os
@@ -233,101 +181,23 @@ class Scenario:
             certificate=self.analysis.certificate)
 
 
-# --- generic field readers --------------------------------------------------------------------
-
-def _table(doc: dict, key: str, required: bool = True) -> dict:
-    val = doc.get(key)
-    if val is None:
-        if required:
-            raise ScenarioError(f"[{key}]: section missing; add a [{key}] table (see configs/ch3_ring5.toml)")
-        return {}
-    if not isinstance(val, dict):
-        raise ScenarioError(f"{key}: must be a table [{key}], not a {type(val).__name__}")
-    return val
-
-
-def _no_unknown(section: str, table: dict, allowed: tuple[str, ...]) -> None:
-    for k in table:
-        if k not in allowed:
-            where = f"{section}.{k}" if section else k
-            raise ScenarioError(f"{where}: unknown key; allowed here: {', '.join(allowed)}")
-
-
-def _number(field: str, val: Any) -> float:
-    if isinstance(val, bool) or not isinstance(val, (int, float)):
-        raise ScenarioError(f"{field}: expected a number, got {val!r}")
-    if not math.isfinite(val):
-        raise ScenarioError(f"{field}: must be finite, got {val!r}")
-    return float(val)
-
-
-def _int(field: str, val: Any) -> int:
-    if isinstance(val, bool) or not isinstance(val, int):
-        raise ScenarioError(f"{field}: expected a whole number, got {val!r}")
-    return int(val)
-
-
-def _bool(field: str, val: Any) -> bool:
-    if not isinstance(val, bool):
-        raise ScenarioError(f"{field}: expected true or false, got {val!r}")
-    return val
-
-
-def _choice(field: str, val: Any, choices: tuple[str, ...]) -> str:
-    if not isinstance(val, str) or val not in choices:
-        raise ScenarioError(f"{field}: unknown value {val!r}; use one of {', '.join(choices)}")
-    return val
-
-
-def _matrix(field: str, val: Any, shape: tuple[int, int] | None = None,
-            square_size: int | None = None) -> np.ndarray:
-    """A nested list, or a scalar meaning scalar * I (square_size x square_size)."""
-    if isinstance(val, (int, float)) and not isinstance(val, bool):
-        if square_size is None:
-            raise ScenarioError(f"{field}: give a matrix as a nested list, e.g. [[0, 1], [0, 0]]")
-        return _number(field, val) * np.eye(square_size)
-    if not isinstance(val, list) or not val or not all(isinstance(r, list) for r in val):
-        raise ScenarioError(f"{field}: expected a nested list of rows, e.g. [[1, 0], [0, 1]]")
-    width = len(val[0])
-    if width == 0 or any(len(r) != width for r in val):
-        raise ScenarioError(f"{field}: rows have different lengths; every row needs {width} entries")
-    out = np.array([[_number(f"{field}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(val)])
-    want = shape or ((square_size, square_size) if square_size is not None else None)
-    if want is not None and out.shape != want:
-        raise ScenarioError(f"{field}: has shape {out.shape[0]}x{out.shape[1]}, needs {want[0]}x{want[1]}")
-    return out
-
-
-def _psd(field: str, m: np.ndarray, strict: bool) -> np.ndarray:
-    if not np.allclose(m, m.T, atol=1e-12 * max(1.0, np.abs(m).max())):
-        raise ScenarioError(f"{field}: must be symmetric; make entry [i][j] equal to [j][i]")
-    eig = np.linalg.eigvalsh(0.5 * (m + m.T))
-    scale = max(1.0, np.abs(eig).max())
-    if strict and eig[0] <= 1e-12 * scale:
-        raise ScenarioError(f"{field}: must be positive definite (smallest eigenvalue {eig[0]:.3g}); "
-                            "use a positive scalar or a positive definite matrix")
-    if not strict and eig[0] < -1e-10 * scale:
-        raise ScenarioError(f"{field}: must be positive semi-definite (smallest eigenvalue {eig[0]:.3g})")
-    return 0.5 * (m + m.T)
-
-
 # --- sections ---------------------------------------------------------------------------------
 
 def _agent(doc: dict) -> Agent:
-    t = _table(doc, "agent")
-    _no_unknown("agent", t, ("model", "A", "B", "C", "positions"))
+    t = section(doc, "agent")
+    no_unknown("agent", t, ("model", "A", "B", "C", "positions"))
     model = t.get("model")
     if model is not None:
         if "A" in t or "B" in t:
             raise ScenarioError("agent: give either model or A and B, not both")
-        a, b = MODELS[_choice("agent.model", model, tuple(MODELS))]()
+        a, b = MODELS[choice("agent.model", model, tuple(MODELS))]()
     else:
         if "A" not in t or "B" not in t:
             raise ScenarioError("agent: give model = \"double_integrator_2d\", or both A and B as nested lists")
-        a = _matrix("agent.A", t["A"])
+        a = matrix("agent.A", t["A"])
         if a.shape[0] != a.shape[1]:
             raise ScenarioError(f"agent.A: must be square, got {a.shape[0]}x{a.shape[1]}")
-        b = _matrix("agent.B", t["B"])
+        b = matrix("agent.B", t["B"])
         if b.shape[0] != a.shape[0]:
             raise ScenarioError(f"agent.B: has {b.shape[0]} rows, needs {a.shape[0]} (the size of A)")
         if b.shape[1] > a.shape[0]:
@@ -336,7 +206,7 @@ def _agent(doc: dict) -> Agent:
             raise ScenarioError("agent.B: columns are linearly dependent; remove redundant inputs")
     n = a.shape[0]
     if "C" in t:
-        c = _matrix("agent.C", t["C"])
+        c = matrix("agent.C", t["C"])
     elif model == "double_integrator_2d_xv":
         c = np.eye(n)[list(MODEL_POSITIONS[model])]  # position output (5.3)
     else:
@@ -354,16 +224,16 @@ def _agent(doc: dict) -> Agent:
 
 
 def _graph(doc: dict) -> Graph:
-    t = _table(doc, "graph")
-    _no_unknown("graph", t, ("n", "topology", "edges", "laplacian"))
+    t = section(doc, "graph")
+    no_unknown("graph", t, ("n", "topology", "edges", "laplacian"))
     if "n" not in t:
         raise ScenarioError("graph.n: missing; give the number of agents, e.g. n = 5")
-    n = _int("graph.n", t["n"])
+    n = integer("graph.n", t["n"])
     if n < 2:
         raise ScenarioError(f"graph.n: a network needs at least 2 agents, got {n}")
     if n > MAX_AGENTS:
         raise ScenarioError(f"graph.n: at most {MAX_AGENTS} agents, got {n}")
-    topo = _choice("graph.topology", t.get("topology", "ring"), graphs.TOPOLOGIES + ("laplacian",))
+    topo = choice("graph.topology", t.get("topology", "ring"), graphs.TOPOLOGIES + ("laplacian",))
     if "edges" in t and topo != "edges":
         raise ScenarioError("graph.edges: only used with topology = \"edges\"; remove it or change topology")
     if "laplacian" in t and topo != "laplacian":
@@ -372,7 +242,7 @@ def _graph(doc: dict) -> Graph:
         if topo == "laplacian":
             if "laplacian" not in t:
                 raise ScenarioError("graph.laplacian: missing; give the N x N Laplacian as a nested list")
-            lap = _matrix("graph.laplacian", t["laplacian"], square_size=n)
+            lap = matrix("graph.laplacian", t["laplacian"], square_size=n)
             graphs.validate_laplacian(lap)
         elif topo == "edges":
             edges = t.get("edges")
@@ -390,134 +260,44 @@ def _graph(doc: dict) -> Graph:
     return Graph(n, topo, lap)
 
 
-def _design(doc: dict, agent: "Agent", n_agents: int) -> DesignSection:
-    t = _table(doc, "design")
-    method = _choice("design.method", t.get("method"), DESIGN_METHODS)
-    _no_unknown("design", t, ("method",) + DESIGN_KEYS[method])
-    n, m = agent.B.shape
-    if method == "lqr_two_step":
-        for key in ("Q1", "Q2", "R"):
-            if key not in t:
-                raise ScenarioError(f"design.{key}: missing; give a scalar (times identity) or a matrix")
-        q1 = _psd("design.Q1", _matrix("design.Q1", t["Q1"], square_size=n), strict=False)
-        q2 = _psd("design.Q2", _matrix("design.Q2", t["Q2"], square_size=n), strict=False)
-        r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
-        return DesignSection(method, q1, q2, r, _bool("design.vertices", t.get("vertices", False)), {})
-    if method in CHAPTER4_METHODS:
-        for key in ("Q", "R", "H"):
-            if key not in t:
-                raise ScenarioError(f"design.{key}: missing; {method} needs Q, R and H")
-        q = _psd("design.Q", _matrix("design.Q", t["Q"], square_size=n), strict=True)
-        r = _psd("design.R", _matrix("design.R", t["R"], square_size=m), strict=True)
-        h = _matrix("design.H", t["H"], shape=(m, n))
-        extra: dict = {"H": h}
-        if method == "delay_dependent_varying":
-            if "tau_max" not in t:
-                raise ScenarioError("design.tau_max: missing; give the largest delay (s), e.g. tau_max = 0.1")
-            extra["tau_max"] = _positive("design.tau_max", t["tau_max"])
-        else:
-            if method == "delay_dependent_fixed" and "tau" not in t:
-                raise ScenarioError("design.tau: missing; give the known delay (s), e.g. tau = 0.1")
-            extra["tau"] = _positive("design.tau", t.get("tau", 0.1))
-        if method == "delay_dependent_fixed":
-            extra["alpha0"] = _positive("design.alpha0", t.get("alpha0", 3.0))
-            extra["alpha1"] = _positive("design.alpha1", t.get("alpha1", 3.0))
-            extra["search_alpha"] = _bool("design.search_alpha", t.get("search_alpha", False))
-        return DesignSection(method, q, np.zeros((n, n)), r, False, extra)
-    return _design_chapter5(t, agent, n_agents)
-
-
-def _positive(field: str, val: Any) -> float:
-    x = _number(field, val)
-    if not x > 0:
-        raise ScenarioError(f"{field}: must be > 0, got {x}")
-    return x
-
-
-def _range(field: str, val: Any) -> tuple[float, float]:
-    if not isinstance(val, list) or len(val) != 2:
-        raise ScenarioError(f"{field}: give a search range [low, high], e.g. {field.split('.')[-1]} = [1, 15]")
-    lo, hi = _number(f"{field}[0]", val[0]), _number(f"{field}[1]", val[1])
-    if not 0 < lo < hi:
-        raise ScenarioError(f"{field}: need 0 < low < high, got [{lo}, {hi}]")
-    return lo, hi
-
-
-def _design_chapter5(t: dict, agent: "Agent", n_agents: int) -> DesignSection:
-    n, m = agent.B.shape
-    if agent.C.shape[0] != m:
-        raise ScenarioError(f"agent.C: chapter 5 needs as many outputs as inputs ({m}); give C with {m} rows, "
-                            "or use model = \"double_integrator_2d_xv\"")
-    case = _choice("design.case", t.get("case"), ("A", "B"))
-    extra: dict = {"case": case, "beta": _positive("design.beta", t.get("beta", 0.1))}
-    if "formation" not in t:
-        raise ScenarioError("design.formation: missing; give one position row per agent, e.g. [[3, 3], [-3, 3], ...]")
-    extra["formation"] = _matrix("design.formation", t["formation"], shape=(n_agents, len(agent.positions)))
-    for key in ("k1", "k2", "tau"):
-        if key not in t:
-            raise ScenarioError(f"design.{key}: missing; give the search range, e.g. {key} = [1, 15]")
-        extra[key] = _range(f"design.{key}", t[key])
-    if case == "A":
-        if isinstance(t.get("alpha"), list) or "alpha" not in t:
-            raise ScenarioError("design.alpha: case A needs the fixed decay rate, e.g. alpha = 1.0")
-        extra["alpha"] = _positive("design.alpha", t["alpha"])
-    else:
-        if "alpha" not in t:
-            raise ScenarioError("design.alpha: case B needs the decay-rate range, e.g. alpha = [0.5, 1.5]")
-        extra["alpha"] = _range("design.alpha", t["alpha"])
-    weights = t.get("weights", [1.0, 1.0, 1.0])
-    if not isinstance(weights, list) or len(weights) != 3:
-        raise ScenarioError("design.weights: give three weights [W1, W2, W3] for k1, k2 and tau")
-    extra["weights"] = tuple(_number("design.weights", w) for w in weights)
-    extra["max_evaluations"] = _int("design.max_evaluations", t.get("max_evaluations", 500))
-    if not 1 <= extra["max_evaluations"] <= 1_000_000:
-        raise ScenarioError("design.max_evaluations: must be between 1 and 1000000")
-    extra["n_parts"] = _int("design.n_parts", t.get("n_parts", 1))
-    if not 1 <= extra["n_parts"] <= 8:
-        raise ScenarioError("design.n_parts: must be between 1 and 8")
-    extra["objective"] = _choice("design.objective", t.get("objective", "lmi"), ("lmi", "exact"))
-    eye_n, eye_m = np.eye(n), np.eye(m)
-    return DesignSection("delayed_output_feedback", eye_n, np.zeros((n, n)), eye_m, False, extra)
-
-
 def _analysis(doc: dict) -> Analysis:
-    t = _table(doc, "analysis", required=False)
-    _no_unknown("analysis", t, ("methods", "n_parts", "tol", "certificate"))
+    t = section(doc, "analysis", required=False)
+    no_unknown("analysis", t, ("methods", "n_parts", "tol", "certificate"))
     methods = t.get("methods", list(DELAY_METHODS))
     if not isinstance(methods, list):
         raise ScenarioError(f"analysis.methods: expected a list, e.g. {list(DELAY_METHODS)}")
-    methods = tuple(_choice("analysis.methods", x, DELAY_METHODS) for x in methods)
+    methods = tuple(choice("analysis.methods", x, DELAY_METHODS) for x in methods)
     if len(set(methods)) != len(methods):
         raise ScenarioError("analysis.methods: lists a method twice; keep one of each")
     parts = t.get("n_parts", [1, 2])
     if not isinstance(parts, list) or not parts:
         raise ScenarioError("analysis.n_parts: expected a non-empty list of partitions, e.g. [1, 2]")
-    parts_t = tuple(_int("analysis.n_parts", x) for x in parts)
+    parts_t = tuple(integer("analysis.n_parts", x) for x in parts)
     if any(p < 1 or p > 8 for p in parts_t):
         raise ScenarioError("analysis.n_parts: each partition count must be between 1 and 8")
-    tol = _number("analysis.tol", t.get("tol", 1e-4))
+    tol = number("analysis.tol", t.get("tol", 1e-4))
     if not 0 < tol < 1:
         raise ScenarioError(f"analysis.tol: bisection tolerance must be in (0, 1) s, got {tol}")
     cert = t.get("certificate")
     if cert is not None:
-        cert = _choice("analysis.certificate", cert, CERTIFICATES)
+        cert = choice("analysis.certificate", cert, CERTIFICATES)
     return Analysis(methods, tuple(dict.fromkeys(parts_t)), tol, cert, given="analysis" in doc)
 
 
 def _delay(doc: dict, base_dir: Path) -> DelaySection:
-    t = _table(doc, "delay", required=False)
-    kind = _choice("delay.kind", t.get("kind", "fixed"), DELAY_KINDS)
+    t = section(doc, "delay", required=False)
+    kind = choice("delay.kind", t.get("kind", "fixed"), DELAY_KINDS)
     allowed = DELAY_KEYS[kind]
-    _no_unknown("delay", t, ("kind", "per_link", "loss", "stale_after", "stale_policy", "interpolation") + allowed)
-    per_link = _bool("delay.per_link", t.get("per_link", False))
-    loss = _number("delay.loss", t.get("loss", 0.0))
+    no_unknown("delay", t, ("kind", "per_link", "loss", "stale_after", "stale_policy", "interpolation") + allowed)
+    per_link = flag("delay.per_link", t.get("per_link", False))
+    loss = number("delay.loss", t.get("loss", 0.0))
     if not 0 <= loss < 1:
         raise ScenarioError(f"delay.loss: a probability in [0, 1), got {loss}")
     stale_after = t.get("stale_after")
     if stale_after is not None:
-        stale_after = _positive("delay.stale_after", stale_after)
-    stale_policy = _choice("delay.stale_policy", t.get("stale_policy", "hold"), ("hold", "drop"))
-    interpolation = _choice("delay.interpolation", t.get("interpolation", "hold"), ("hold", "linear"))
+        stale_after = positive("delay.stale_after", stale_after)
+    stale_policy = choice("delay.stale_policy", t.get("stale_policy", "hold"), ("hold", "drop"))
+    interpolation = choice("delay.interpolation", t.get("interpolation", "hold"), ("hold", "linear"))
     params: dict = {}
     for key in allowed:
         if key not in t:
@@ -528,19 +308,19 @@ def _delay(doc: dict, base_dir: Path) -> DelaySection:
                 continue
             raise ScenarioError(f"delay.{key}: missing; kind = \"{kind}\" needs {', '.join(allowed)}")
         if key == "seed":
-            params[key] = _int("delay.seed", t[key])
+            params[key] = integer("delay.seed", t[key])
         elif key == "file":
             params[key] = t[key]
         else:
-            params[key] = _number(f"delay.{key}", t[key])
+            params[key] = number(f"delay.{key}", t[key])
             if params[key] < 0:
                 raise ScenarioError(f"delay.{key}: must be >= 0, got {params[key]}")
     trace = None
     if kind == "trace":
         trace = _read_trace(params["file"], base_dir)
-    section = DelaySection(kind, params, per_link, trace, loss, stale_after, stale_policy, interpolation)
-    section.model(horizon=1.0)  # validates the parameters now, with the field's name
-    return section
+    delay = DelaySection(kind, params, per_link, trace, loss, stale_after, stale_policy, interpolation)
+    delay.model(horizon=1.0)  # validates the parameters now, with the field's name
+    return delay
 
 
 def _read_trace(name: object, base_dir: Path) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -575,25 +355,25 @@ def _is_float(text: str) -> bool:
 
 
 def _run(doc: dict, n_agents: int, n: int) -> RunSection:
-    t = _table(doc, "run", required=False)
-    _no_unknown("run", t, ("duration", "dt", "initial", "seed", "initial_spread", "rate_hz",
-                            "phase_stagger"))
-    duration = _number("run.duration", t.get("duration", 10.0))
-    dt = _number("run.dt", t.get("dt", 1e-3))
+    t = section(doc, "run", required=False)
+    no_unknown("run", t, ("duration", "dt", "initial", "seed", "initial_spread", "rate_hz",
+                           "phase_stagger", "clock"))
+    duration = number("run.duration", t.get("duration", 10.0))
+    dt = number("run.dt", t.get("dt", 1e-3))
     if not duration > 0:
         raise ScenarioError(f"run.duration: must be > 0 s, got {duration}")
     if not 0 < dt <= duration:
         raise ScenarioError(f"run.dt: must be in (0, duration], got {dt}")
     if duration / dt > 5e7:
         raise ScenarioError("run.dt: more than 5e7 steps; raise dt or shorten duration")
-    seed = _int("run.seed", t.get("seed", 1))
-    spread = _number("run.initial_spread", t.get("initial_spread", 10.0))
+    seed = integer("run.seed", t.get("seed", 1))
+    spread = number("run.initial_spread", t.get("initial_spread", 10.0))
     if not spread > 0:
         raise ScenarioError(f"run.initial_spread: must be > 0, got {spread}")
-    rate = _number("run.rate_hz", t.get("rate_hz", 200.0))
+    rate = number("run.rate_hz", t.get("rate_hz", 200.0))
     if not 0 < rate <= 10000:
         raise ScenarioError(f"run.rate_hz: must be in (0, 10000], got {rate}")
-    stagger = _number("run.phase_stagger", t.get("phase_stagger", 0.0))
+    stagger = number("run.phase_stagger", t.get("phase_stagger", 0.0))
     if not 0 <= stagger < 1:
         raise ScenarioError(f"run.phase_stagger: a fraction of the tick period in [0, 1), got {stagger}")
     initial = t.get("initial", "random")
@@ -601,8 +381,9 @@ def _run(doc: dict, n_agents: int, n: int) -> RunSection:
         if initial != "random":
             raise ScenarioError("run.initial: use \"random\" or one [x, y, vx, vy]-style row per agent")
     else:
-        initial = _matrix("run.initial", initial, shape=(n_agents, n))
-    return RunSection(duration, dt, initial, seed, spread, rate, stagger)
+        initial = matrix("run.initial", initial, shape=(n_agents, n))
+    clock = choice("run.clock", t.get("clock", "deadline"), CLOCKS)
+    return RunSection(duration, dt, initial, seed, spread, rate, stagger, clock)
 
 
 def _endpoints(field: str, val: Any) -> tuple[str, ...]:
@@ -617,9 +398,9 @@ def _endpoints(field: str, val: Any) -> tuple[str, ...]:
 
 
 def _network(doc: dict, base_dir: Path) -> NetworkSection:
-    t = _table(doc, "network", required=False)
-    _no_unknown("network", t, ("mode", "listen", "connect", "config"))
-    mode = _choice("network.mode", t.get("mode", "peer"), ("peer", "client"))
+    t = section(doc, "network", required=False)
+    no_unknown("network", t, ("mode", "listen", "connect", "config"))
+    mode = choice("network.mode", t.get("mode", "peer"), ("peer", "client"))
     config = t.get("config")
     if config is not None:
         if not isinstance(config, str) or Path(config).is_absolute() or ".." in Path(config).parts:
@@ -642,13 +423,13 @@ def parse(text: str, origin: str = "<scenario>", base_dir: Path | None = None) -
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{origin}: not valid TOML ({exc})") from exc
-    _no_unknown("", doc, ("name", "agent", "graph", "design", "analysis", "delay", "run", "network"))
+    no_unknown("", doc, ("name", "agent", "graph", "design", "analysis", "delay", "run", "network"))
     name = doc.get("name", Path(origin).stem)
     if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in "-_." for ch in name):
         raise ScenarioError("name: use letters, digits, '-', '_' or '.', e.g. name = \"ch3_ring5\"")
     agent = _agent(doc)
     graph = _graph(doc)
-    design = _design(doc, agent, graph.n)
+    design = methods.parse_design(doc, agent, graph.n)
     base = base_dir if base_dir is not None else Path(".")
     return Scenario(name, agent, graph, design, _analysis(doc), _delay(doc, base),
                     _run(doc, graph.n, agent.A.shape[0]), text, base, _network(doc, base))
@@ -669,8 +450,9 @@ def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
                                 "use a named topology (ring, path, complete, star) to resize")
         if not isinstance(scenario.run.initial, str):
             raise ScenarioError("--agents: run.initial lists one row per agent; use initial = \"random\" to resize")
-        if scenario.design.method == "delayed_output_feedback":
-            raise ScenarioError("--agents: design.formation has one row per agent; edit the scenario to resize")
+        fixed = methods.family(scenario.design.method).fixed_size
+        if fixed:
+            raise ScenarioError(f"--agents: {fixed}")
         scenario = replace(scenario, graph=replace(scenario.graph, n=int(n),
                                                    laplacian=graphs.laplacian(scenario.graph.topology, int(n))))
 

@@ -5,28 +5,26 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from agents.designs import DesignedLaw, load_design, run_design, write_design
+from agents.methods import family
 from agents.recording import McapRecorder
 from agents.scenario import Scenario, ScenarioError
 from designer import graphs, metrics
-from agents.designs import DesignedLaw, load_design, run_design
-from designer.design import design_chapter3
-from designer.simulate import DelayInput, Trajectory, simulate
+from designer.simulator import DelayInput, Trajectory, simulate_law
 from zennet import delay_models
 
 
 def design_on_the_fly(scenario: Scenario, say) -> DesignedLaw:
-    """Chapter 3: gains and the exact margin only (``zennet design`` gives the bounds); chapters 4
-    and 5: the full design (chapter 5 runs its DIRECT search)."""
-    if scenario.design.method == "lqr_two_step":
-        spec = replace(scenario.chapter3_spec(), analysis_methods=("exact",))
-        d = design_chapter3(spec)
-        return DesignedLaw(scenario, {"scenario": scenario.name, **d.to_json(spec)})
-    return DesignedLaw(scenario, run_design(scenario, say))
+    """What a run reports: the gains and the exact margin (``zennet design`` gives the LMI bounds);
+    chapter 5 runs its DIRECT search, which it says on the terminal."""
+    note = family(scenario.design.method).design_note(scenario)
+    if note:
+        say(note)
+    return DesignedLaw(scenario, run_design(scenario, say, quick=True))
 
 
 def directed_links(lap: np.ndarray) -> tuple[tuple[int, int], ...]:
@@ -68,8 +66,8 @@ def run(scenario: Scenario, design: DesignedLaw, relative: bool = True, tau: flo
     x0 = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
     if tau is None and design.design_tau is not None:
         tau = design.design_tau
-    return simulate(a, b, design.law(relative), scenario.graph.laplacian, x0, duration, scenario.run.dt,
-                    delay_input(scenario, duration, tau))
+    return simulate_law(a, b, design.law(relative), scenario.graph.laplacian, x0, duration, scenario.run.dt,
+                        delay_input(scenario, duration, tau))
 
 
 def score(scenario: Scenario, design: DesignedLaw, traj: Trajectory) -> dict:
@@ -113,7 +111,7 @@ def parse_sweep(text: str) -> np.ndarray:
 
 def sweep(scenario: Scenario, design: DesignedLaw, taus: np.ndarray, say) -> dict:
     """Fig. 3.22: J against a fixed tau with relative information, and the plain LQR line."""
-    if design.method == "delayed_output_feedback":
+    if not design.family.stable_without_delay:
         raise ScenarioError("--sweep-delay: chapter 5 loops are unstable without their delay; sweep "
                             "chapter 3 or 4 designs")
     dt = scenario.run.dt
@@ -141,7 +139,7 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
     outdir.mkdir(parents=True, exist_ok=True)
     scenario.copy_data_files(outdir)
     design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
-    (outdir / "design.json").write_text(json.dumps(design.document, indent=2) + "\n")
+    write_design(outdir / "design.json", design.document)
     if sweep_spec is not None:
         taus = parse_sweep(sweep_spec)
         say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
@@ -166,7 +164,7 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
         "per_link": scenario.delay.per_link and applied is None, "duration": float(traj.t[-1]),
         "dt": traj.dt, "exact_margin": design.exact_margin, "simulation_seconds": sim_seconds,
     })
-    if design.method != "delayed_output_feedback":  # without z a chapter 5 loop is not stabilisable
+    if design.family.stable_without_delay:  # without z a chapter 5 loop is not stabilisable
         baseline = run(scenario, design, relative=False, tau=tau, duration=duration)
         summary["baseline_without_relative"] = score(scenario, design, baseline)
     else:

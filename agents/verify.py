@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -172,180 +172,277 @@ def died_unrecorded(log: dict | None, wire_seqs: Sequence[int] | np.ndarray, los
     return w == len(wire_seqs) or (nxt is not None and wire_seqs[w] >= nxt)
 
 
-def verify(rundir: Path) -> dict:
-    from agents import simulate as sim
-    from agents.agent import output_law
+@dataclass
+class _Run:
+    """What every check reads: the run's scenario, law, agents' logs and wire log."""
 
+    rundir: Path
+    scenario: object
+    design: object
+    law: object  # the control law on outputs, as the agents ran it
+    wire: WireLog | None
+    all_logs: dict[int, dict | None]
+    lost_times: dict[int, list[float]]
+    x_init: np.ndarray
+
+    @property
+    def logs(self) -> dict[int, dict]:
+        return {i: log for i, log in self.all_logs.items() if log is not None}
+
+    @property
+    def n(self) -> int:
+        return self.scenario.graph.n
+
+    @property
+    def interpolated(self) -> bool:
+        return self.scenario.delay.interpolation == "linear"
+
+
+@dataclass
+class _Tally:
+    """The per-sample findings of the checks, over every agent."""
+
+    du_max: float = 0.0
+    dx_max: float = 0.0
+    errors: array = field(default_factory=lambda: array("d"))
+    early: int = 0
+    stale: int = 0
+    stale_by_sender: dict[int, int] = field(default_factory=dict)
+    integrity_bad: int = 0
+    not_in_wire: int = 0
+    wire_only: dict[int, set] = field(default_factory=dict)  # sender -> seqs only the wire log kept
+    in_no_log: dict[int, set] = field(default_factory=dict)  # sender -> seqs sent as it was killed, on no record
+    gaps: list[dict] = field(default_factory=list)
+    beyond_t: set[float] = field(default_factory=set)  # tick times whose target delay exceeded the exact margin
+    beyond_max: float | None = None
+
+
+def _open_run(rundir: Path) -> _Run:
     scenario = load_run_scenario(rundir)
     design = load_design(rundir / "design.json", scenario)
-    law = design.law()
-    c = scenario.agent.C
-    f1_out, g_out = output_law(law, c)
-    n = scenario.graph.n
     wire = wire_log(rundir)
-    all_logs = _agent_logs(rundir, n)
-    logs = {i: log for i, log in all_logs.items() if log is not None}
     lost_times: dict[int, list[float]] = {}
     for e in (wire.events if wire else []):
         if e["kind"] == "lost":
             lost_times.setdefault(e["agent"], []).append(e["t"])
-    in_no_log: dict[int, set] = {}  # sender -> seqs sent as its process was killed, used, on no record
-    plant = ZohPlant(scenario.agent.A, scenario.agent.B)
-    du_max, dx_max, errors, early, stale = 0.0, 0.0, array("d"), 0, 0
-    missing = [i for i in range(n) if i not in logs]
-    integrity_bad, not_in_wire, wire_only = 0, 0, {}
-    interpolated = scenario.delay.interpolation == "linear"
+    n = scenario.graph.n
     x_init = scenario.run.initial_states(n, scenario.agent.A.shape[0], scenario.agent.positions)
-    stale_by_sender: dict[int, int] = {}
-    gaps: list[dict] = []
-    margin = design.exact_margin
-    beyond_t: set[float] = set()  # tick times whose target delay exceeded the exact margin
-    beyond_max = None
-    for i, log in logs.items():
-        offset = np.zeros(scenario.agent.B.shape[1]) if law.offsets is None else np.asarray(law.offsets[i])
-        t, x, u = log["t"], log["x"], log["u"]
-        used = _used(rundir, i, len(t))
-        for k in range(len(t)):
-            z = np.zeros(c.shape[0])
-            own_d = None
-            pairs: dict = {}
-            for s in used[k]:
-                if s["sender"] != i:
-                    errors.append(abs(s["age"] - s["target"]))
-                    if margin is not None and s["target"] > margin:
-                        beyond_t.add(round(float(t[k]), 9))
-                        beyond_max = max(beyond_max or 0.0, s["target"])
-                    early += s["age"] < s["target"] - ROUND_OFF
-                    if s.get("stale"):
-                        stale += 1
-                        stale_by_sender[s["sender"]] = stale_by_sender.get(s["sender"], 0) + 1
-                if s["for"] == "own":
-                    own_d = np.asarray(s["value"])
-                else:
-                    pairs.setdefault(s["for"], {})["own" if s["sender"] == i else "nb"] = np.asarray(s["value"])
-                if s["seq"] is None:  # the initial-state history x(theta) = x(0), theta < 0
-                    integrity_bad += not (s["sample_time"] < 0 and np.array_equal(
-                        c @ x_init[s["sender"]], np.asarray(s["value"])))
-                    continue
-                seq, sender = s["seq"], logs.get(s["sender"])
-                row = None if sender is None else sender["row"].get(seq)
-                in_sender = row is not None
-                if in_sender:
-                    ok = sender["t"][row] == s["sample_time"]
-                    if ok and not interpolated:  # held samples are used as sent, bit for bit
-                        ok = np.array_equal(c @ sender["x"][row], np.asarray(s["value"]))
-                    integrity_bad += not ok
-                if s["sender"] != i and wire is not None:
-                    j = s["sender"]
-                    w = wire.find(j, seq)
-                    if w is None and not in_sender and died_unrecorded(
-                            sender, wire.seqs.get(j, ()), lost_times.get(j, []), seq, s["sample_time"]):
-                        in_no_log.setdefault(j, set()).add(seq)
-                    elif w is None:
-                        not_in_wire += 1
-                    else:
-                        integrity_bad += not wire.ok[j][w] or wire.t[j][w] != s["sample_time"] or (
-                            not interpolated and not np.array_equal(wire.y[j][w], s["value"]))
-                        if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
-                            wire_only.setdefault(s["sender"], set()).add(seq)
-                elif not in_sender:
-                    integrity_bad += 1
-            for p in pairs.values():
-                if "own" in p and "nb" in p:
-                    z += p["own"] - p["nb"]
-            u_re = -law.F0 @ x[k] - g_out @ z + offset
-            if own_d is not None:
-                u_re = u_re + f1_out @ own_d
-            du_max = max(du_max, float(np.max(np.abs(u_re - u[k]))))
-            if k + 1 < len(t) and log["tick"][k + 1] != log["tick"][k] + 1:  # a restart: the gap
-                gaps.append({"agent": i, "from_t": float(t[k]), "to_t": float(t[k + 1]),
-                             "ticks_missing": int(log["tick"][k + 1] - log["tick"][k] - 1)})
-            elif k + 1 < len(t):
-                x_re = plant.step(x[k], u[k], t[k + 1] - t[k])
-                dx_max = max(dx_max, float(np.max(np.abs(x_re - x[k + 1])) / max(1.0, np.max(np.abs(x[k])))))
-    counters = {}
-    for i in range(n):  # the agents' own counters (a killed process wrote none)
-        merged = _counters(rundir, i)
-        if merged is not None:
-            counters[i] = merged
-    lost = sum(link.get("lost", 0) for cnt in counters.values() for link in cnt.get("links", {}).values())
-    late_ticks = sum(cnt.get("late_ticks", 0) for cnt in counters.values())
-    expected = int(round(scenario.run.duration * scenario.run.rate_hz)) + 1
+    return _Run(rundir, scenario, design, design.law().on_outputs(scenario.agent.C), wire, _agent_logs(rundir, n),
+                lost_times, x_init)
+
+
+def _check_delays(run: _Run, tally: _Tally, i: int, log: dict, used: list[list[dict]]) -> None:
+    """3. causality: no sample used before its target delay; the delay error, stale reads and
+    targets beyond the exact margin are measured on the way."""
+    margin = run.design.exact_margin
+    t = log["t"]
+    for k, samples in enumerate(used):
+        for s in samples:
+            if s["sender"] == i:
+                continue
+            tally.errors.append(abs(s["age"] - s["target"]))
+            if margin is not None and s["target"] > margin:
+                tally.beyond_t.add(round(float(t[k]), 9))
+                tally.beyond_max = max(tally.beyond_max or 0.0, s["target"])
+            tally.early += s["age"] < s["target"] - ROUND_OFF
+            if s.get("stale"):
+                tally.stale += 1
+                tally.stale_by_sender[s["sender"]] = tally.stale_by_sender.get(s["sender"], 0) + 1
+
+
+def _check_integrity(run: _Run, tally: _Tally, i: int, used: list[list[dict]]) -> None:
+    """4. integrity: every sample used is in its sender's own log (same time, same value held) and
+    in the wire log (same payload); the initial-state history is the scenario's x(0)."""
+    c, logs, wire = run.scenario.agent.C, run.logs, run.wire
+    for samples in used:
+        for s in samples:
+            if s["seq"] is None:  # the initial-state history x(theta) = x(0), theta < 0
+                tally.integrity_bad += not (s["sample_time"] < 0 and np.array_equal(
+                    c @ run.x_init[s["sender"]], np.asarray(s["value"])))
+                continue
+            seq, sender = s["seq"], logs.get(s["sender"])
+            row = None if sender is None else sender["row"].get(seq)
+            in_sender = row is not None
+            if in_sender:
+                ok = sender["t"][row] == s["sample_time"]
+                if ok and not run.interpolated:  # held samples are used as sent, bit for bit
+                    ok = np.array_equal(c @ sender["x"][row], np.asarray(s["value"]))
+                tally.integrity_bad += not ok
+            if s["sender"] != i and wire is not None:
+                _check_on_wire(run, tally, s, sender, in_sender)
+            elif not in_sender:
+                tally.integrity_bad += 1
+
+
+def _check_on_wire(run: _Run, tally: _Tally, s: dict, sender: dict | None, in_sender: bool) -> None:
+    wire, j, seq = run.wire, s["sender"], s["seq"]
+    w = wire.find(j, seq)
+    if w is None and not in_sender and died_unrecorded(
+            sender, wire.seqs.get(j, ()), run.lost_times.get(j, []), seq, s["sample_time"]):
+        tally.in_no_log.setdefault(j, set()).add(seq)
+    elif w is None:
+        tally.not_in_wire += 1
+    else:
+        tally.integrity_bad += not wire.ok[j][w] or wire.t[j][w] != s["sample_time"] or (
+            not run.interpolated and not np.array_equal(wire.y[j][w], s["value"]))
+        if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
+            tally.wire_only.setdefault(j, set()).add(seq)
+
+
+def _check_law(run: _Run, tally: _Tally, i: int, log: dict, used: list[list[dict]]) -> None:
+    """1. control law: u_k recomputed from the logged state and samples, through the law's one
+    step (:meth:`designer.laws.LinearDelayLaw.input`), equals the logged u_k."""
+    law = run.law
+    offset = law.offset(i)
+    x, u = log["x"], log["u"]
+    dim = run.scenario.agent.C.shape[0]
+    for k, samples in enumerate(used):
+        z = np.zeros(dim)
+        own_d, pairs = None, {}
+        for s in samples:
+            if s["for"] == "own":
+                own_d = np.asarray(s["value"])
+            else:
+                pairs.setdefault(s["for"], {})["own" if s["sender"] == i else "nb"] = s["value"]
+        for p in pairs.values():
+            if "own" in p and "nb" in p:
+                z += np.subtract(p["own"], p["nb"])
+        u_re = law.input(x[k], z, own_d, offset)
+        tally.du_max = max(tally.du_max, float(np.max(np.abs(u_re - u[k]))))
+
+
+def _check_plant(run: _Run, tally: _Tally, i: int, log: dict) -> None:
+    """2. plant: each logged step re-integrated (ZOH of the logged input over the logged step);
+    a restart's gap in the ticks is reported, not integrated across."""
+    plant = ZohPlant(run.scenario.agent.A, run.scenario.agent.B)
+    t, x, u, tick = log["t"], log["x"], log["u"], log["tick"]
+    for k in range(len(t) - 1):
+        if tick[k + 1] != tick[k] + 1:  # a restart: the gap
+            tally.gaps.append({"agent": i, "from_t": float(t[k]), "to_t": float(t[k + 1]),
+                               "ticks_missing": int(tick[k + 1] - tick[k] - 1)})
+            continue
+        x_re = plant.step(x[k], u[k], t[k + 1] - t[k])
+        tally.dx_max = max(tally.dx_max, float(np.max(np.abs(x_re - x[k + 1])) / max(1.0, np.max(np.abs(x[k])))))
+
+
+def _losses(run: _Run, counters: dict, tally: _Tally, expected: int) -> dict:
+    """6. complete: per agent that did not log every tick (or wrote no counters), what is missing."""
     losses = {}
-    for i in range(n):
-        log = all_logs.get(i)
+    for i in range(run.n):
+        log = run.all_logs.get(i)
         got = 0 if log is None else len(log["t"])
-        if got < expected or i not in counters:
-            losses[str(i)] = {
-                "ticks_logged": got, "ticks_expected": expected,
-                "last_tick_time": None if not got else float(log["t"][-1]),
-                "file": "missing" if i not in all_logs else ("truncated, recovered" if log and log["recovered"]
+        if got >= expected and i in counters:
+            continue
+        losses[str(i)] = {
+            "ticks_logged": got, "ticks_expected": expected,
+            "last_tick_time": None if not got else float(log["t"][-1]),
+            "file": "missing" if i not in run.all_logs else ("truncated, recovered" if log and log["recovered"]
                                                             else "complete"),
-                "counters_written": i in counters,
-                "segments": 0 if not log else log["segments"],
-                "stopped": counters.get(i, {}).get("stopped"),
-                "samples_used_by_others_only_in_wire_log": len(wire_only.get(i, ())),
-                "samples_used_but_in_no_log": len(in_no_log.get(i, ())),
-                "stale_reads_by_neighbours": stale_by_sender.get(i, 0),
-            }
-    err = np.frombuffer(errors, dtype=float) * 1e3 if errors else np.zeros(1)
+            "counters_written": i in counters,
+            "segments": 0 if not log else log["segments"],
+            "stopped": counters.get(i, {}).get("stopped"),
+            "samples_used_by_others_only_in_wire_log": len(tally.wire_only.get(i, ())),
+            "samples_used_but_in_no_log": len(tally.in_no_log.get(i, ())),
+            "stale_reads_by_neighbours": tally.stale_by_sender.get(i, 0),
+        }
+    return losses
+
+
+def _fidelity(run: _Run) -> float | None:
+    """5. fidelity: the largest position deviation from the reference simulator (same scenario,
+    same delay schedule), relative to the initial spread."""
+    from agents import simulate as sim
+
+    logs = run.logs
+    if not logs:
+        return None
+    traj = sim.run(run.scenario, run.design, relative=True)
+    pos = list(run.scenario.agent.positions)
+    spread = float(np.max(np.abs(traj.x[0][:, pos])))
+    dev = 0.0
+    for i, log in logs.items():
+        idx = np.clip(np.round(log["t"] / traj.dt).astype(int), 0, len(traj.t) - 1)
+        dev = max(dev, float(np.max(np.abs(log["x"][:, pos] - traj.x[idx, i][:, pos]))) / spread)
+    return dev
+
+
+def _run_figures(run: _Run) -> dict:
+    """The run's own converged, settling time, cost, max |u| and decay rate, on the ticks every
+    agent logged."""
+    logs, n = run.logs, run.n
+    if not logs or len(logs) < n:
+        return {}
+    k_common = min(len(log["t"]) for log in logs.values())
+    tt = logs[0]["t"][:k_common]
+    xx = np.stack([logs[i]["x"][:k_common] for i in range(n)], axis=1)
+    uu = np.stack([logs[i]["u"][:k_common] for i in range(n)], axis=1)
+    d, pos, targets = run.scenario.design, list(run.scenario.agent.positions), run.design.targets
+    return metrics.summary(tt, xx, uu, d.Q1, d.Q2, d.R, run.scenario.graph.laplacian, pos,
+                           None if targets is None else targets[:, pos])
+
+
+def _percentiles(values) -> dict[str, float]:
+    return {"p50": float(np.percentile(values, 50)), "p99": float(np.percentile(values, 99)),
+            "max": float(np.max(values))}
+
+
+def verify(rundir: Path) -> dict:
+    """Every check of the module docstring on a live run directory: the report.json document.
+
+    A check that cannot be judged is None ("not judged"), never False: fidelity is only judged on
+    a complete run. ``verified`` holds when every judged check holds and the run is complete."""
+    run = _open_run(rundir)
+    tally = _Tally()
+    for i, log in run.logs.items():
+        used = _used(rundir, i, len(log["t"]))
+        _check_delays(run, tally, i, log, used)
+        _check_integrity(run, tally, i, used)
+        _check_law(run, tally, i, log, used)
+        _check_plant(run, tally, i, log)
+    counters = {i: c for i in range(run.n) if (c := _counters(rundir, i)) is not None}
+    links = [link for cnt in counters.values() for link in cnt.get("links", {}).values()]
+    expected = int(round(run.scenario.run.duration * run.scenario.run.rate_hz)) + 1
+    losses = _losses(run, counters, tally, expected)
     complete = not losses
-    # 5. fidelity against the reference simulator (same scenario, same delay schedule)
-    dev = None
-    if logs:
-        traj = sim.run(scenario, design, relative=True)
-        pos = list(scenario.agent.positions)
-        spread = float(np.max(np.abs(traj.x[0][:, pos])))
-        dev = 0.0
-        for i, log in logs.items():
-            idx = np.clip(np.round(log["t"] / traj.dt).astype(int), 0, len(traj.t) - 1)
-            dev = max(dev, float(np.max(np.abs(log["x"][:, pos] - traj.x[idx, i][:, pos]))) / spread)
-    # the run's own figures, on the common ticks of all agents
-    summary = {}
-    if logs and not missing:
-        k_common = min(len(log["t"]) for log in logs.values())
-        tt = logs[0]["t"][:k_common]
-        xx = np.stack([logs[i]["x"][:k_common] for i in range(n)], axis=1)
-        uu = np.stack([logs[i]["u"][:k_common] for i in range(n)], axis=1)
-        targets = design.targets
-        summary = metrics.summary(tt, xx, uu, scenario.design.Q1, scenario.design.Q2, scenario.design.R,
-                                  scenario.graph.laplacian, pos, None if targets is None else targets[:, pos])
+    dev = _fidelity(run)
+    logs, wire = run.logs, run.wire
+    missing = [i for i in range(run.n) if i not in logs]
     u_scale = max([1.0] + [float(np.max(np.abs(log["u"]))) for log in logs.values()])
-    latency = wire.latency_ms if wire is not None and len(wire.latency_ms) else None
     checks = {
-        "control_law": bool(logs) and du_max <= 1e-9 * u_scale,
-        "plant": dx_max <= 1e-9,
-        "causality": early == 0,
-        "integrity": integrity_bad == 0 and not missing and not_in_wire == 0,
+        "control_law": bool(logs) and tally.du_max <= 1e-9 * u_scale,
+        "plant": tally.dx_max <= 1e-9,
+        "causality": tally.early == 0,
+        "integrity": tally.integrity_bad == 0 and not missing and tally.not_in_wire == 0,
         # a run cut short cannot be held against the full reference: fidelity is judged on complete runs
-        "fidelity": complete and dev is not None and dev <= FIDELITY_TOL,
+        "fidelity": (dev is not None and dev <= FIDELITY_TOL) if complete else None,
         "complete": complete,
     }
+    summary = _run_figures(run)
+    err = np.frombuffer(tally.errors, dtype=float) * 1e3 if tally.errors else np.zeros(1)
+    latency = wire.latency_ms if wire is not None and len(wire.latency_ms) else None
     return {
         **{k: summary.get(k) for k in ("converged", "settling_time", "cost", "max_abs_u", "decay_rate")},
-        "delay_error_ms": {"p50": float(np.percentile(err, 50)), "p99": float(np.percentile(err, 99)),
-                           "max": float(err.max())},
-        "late_ticks": late_ticks, "lost_samples": lost, "stale_reads": stale, "early_uses": early,
-        "max_abs_du": du_max, "max_rel_dx": dx_max, "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
-        "missing_agents": missing, "losses": losses, "gaps": gaps,
-        "beyond_margin": {"ticks": len(beyond_t), "first_t": min(beyond_t, default=None),
-                          "last_t": max(beyond_t, default=None), "max_target": beyond_max},
-        "missing_reads": sum(link.get("missing", 0) for cnt in counters.values()
-                             for link in cnt.get("links", {}).values()),
+        "delay_error_ms": _percentiles(err),
+        "late_ticks": sum(cnt.get("late_ticks", 0) for cnt in counters.values()),
+        "lost_samples": sum(link.get("lost", 0) for link in links), "stale_reads": tally.stale,
+        "early_uses": tally.early, "max_abs_du": tally.du_max, "max_rel_dx": tally.dx_max,
+        "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL, "missing_agents": missing,
+        "losses": losses, "gaps": tally.gaps,
+        "beyond_margin": {"ticks": len(tally.beyond_t), "first_t": min(tally.beyond_t, default=None),
+                          "last_t": max(tally.beyond_t, default=None), "max_target": tally.beyond_max},
+        "missing_reads": sum(link.get("missing", 0) for link in links),
         "wire": None if wire is None else {
-            "samples": wire.samples, "used_but_not_on_wire": not_in_wire, "recovered": wire.recovered,
-            "used_in_no_log": {str(j): sorted(q) for j, q in sorted(in_no_log.items())},
-            "events": wire.events,
-            "latency_ms": None if latency is None else {"p50": float(np.percentile(latency, 50)),
-                                                        "p99": float(np.percentile(latency, 99)),
-                                                        "max": float(latency.max())}},
-        "checks": checks, "verified": all(checks.values()),
-        "exact_margin": design.exact_margin, "agents": n, "ticks_expected": expected,
+            "samples": wire.samples, "used_but_not_on_wire": tally.not_in_wire, "recovered": wire.recovered,
+            "used_in_no_log": {str(j): sorted(q) for j, q in sorted(tally.in_no_log.items())},
+            "events": wire.events, "latency_ms": None if latency is None else _percentiles(latency)},
+        "checks": checks, "verified": all(v is not False for v in checks.values()) and complete,
+        "run_clock": run.scenario.run.clock,  # [run] clock: which time each tick had (deadline | wall)
+        "exact_margin": run.design.exact_margin, "agents": run.n, "ticks_expected": expected,
         "cpu_seconds": {str(i): cnt.get("cpu_seconds") for i, cnt in counters.items()},
         # each agent's offset from the launcher's reference clock: the true applied delay error of a
         # link j -> i is the measured one plus at most bound_i + bound_j
         "clock": {str(i): {"offset_ms": 1e3 * cnt["clock_offset_s"], "bound_ms": 1e3 * cnt["clock_error_bound_s"]}
                   for i, cnt in counters.items() if cnt.get("clock_offset_s") is not None},
-        "late_samples": sum(link.get("late", 0) for cnt in counters.values() for link in cnt.get("links", {}).values()),
-        "degree": [len(graphs.neighbours(scenario.graph.laplacian, i)) for i in range(n)],
+        "late_samples": sum(link.get("late", 0) for link in links),
+        "degree": [len(graphs.neighbours(run.scenario.graph.laplacian, i)) for i in range(run.n)],
     }

@@ -8,6 +8,7 @@ every step (tau, verdict, solver status, seconds, detail) is kept so that a viol
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -39,6 +40,9 @@ class DelayBound:
     steps: tuple[Step, ...]
     seconds: float
     note: str = ""
+
+    def __float__(self) -> float:
+        return math.nan if self.tau is None else float(self.tau)
 
     def as_dict(self) -> dict:
         return {"tau": self.tau, "upper": self.upper, "upper_verdict": self.upper_verdict.value,

@@ -29,11 +29,12 @@ import numpy as np
 from scipy.optimize import minimize
 
 from designer.lmi import SOLVER, SOLVER_OPTIONS, sym_bmat
+from designer.errors import DesignError
 
 EPS = 1e-7
 
 
-class Chapter4Infeasible(RuntimeError):
+class Chapter4Infeasible(DesignError):
     """The theorem's LMIs have no solution; the message names the failing mode and what to try."""
 
 

@@ -23,10 +23,11 @@ import numpy as np
 from scipy.optimize import direct
 
 from designer import delay_lmis
-from designer.delay_margin import spectral_abscissa, stability_intervals
+from designer.characteristic import spectral_abscissa, stability_intervals
 from designer.lmi import Verdict
 from designer.modal import unique_blocks
-from designer.simulate import LinearDelayLaw
+from designer.laws import LinearDelayLaw
+from designer.errors import DesignError, InputError
 
 PENALTY = 1e6
 
@@ -78,7 +79,7 @@ def formation_offsets(plant: OutputPlant, k1: float, k2: float, beta: float, lap
     kd, *_ = np.linalg.lstsq(plant.B, rhs.T, rcond=None)
     resid = plant.B @ kd - rhs.T
     if np.max(np.abs(resid)) > 1e-9 * max(1.0, np.max(np.abs(rhs))):
-        raise ValueError("the desired formation is not an equilibrium for any offset (velocities must be 0)")
+        raise InputError("formation: not an equilibrium for any offset (velocities must be 0)")
     return kd.T / k2
 
 
@@ -163,7 +164,7 @@ class _Budget(Exception):
     pass
 
 
-class SearchFailed(RuntimeError):
+class SearchFailed(DesignError):
     """DIRECT found no point that passes the feasibility test."""
 
 

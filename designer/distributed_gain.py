@@ -35,9 +35,10 @@ import numpy as np
 
 from designer.lmi import SOLVER, SOLVER_OPTIONS, sym_bmat
 from designer.lqr import ModelError
+from designer.errors import DesignError
 
 
-class DesignInfeasible(RuntimeError):
+class DesignInfeasible(DesignError):
     """The design LMIs have no solution (or the solver could not find one)."""
 
 

@@ -11,10 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from designer.errors import InputError
+
 TOPOLOGIES = ("ring", "path", "complete", "star", "edges")
 
 
-class GraphError(ValueError):
+class GraphError(InputError):
     """A graph or Laplacian that the theory does not cover (directed, disconnected, malformed)."""
 
 

@@ -14,8 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from designer.errors import DesignError
 
-class ModelError(ValueError):
+
+class ModelError(DesignError, ValueError):
     """A plant or weight that the design cannot use (uncontrollable pair, rank-deficient B, ...)."""
 
 

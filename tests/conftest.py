@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from designer.design import design_chapter3
+from designer.distributed_lqr import design_chapter3
 from tests.thesis import thesis_spec
 
 

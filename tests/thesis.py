@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from designer import graphs
-from designer.design import Chapter3Spec
+from designer.distributed_lqr import Chapter3Spec
 from designer.models import double_integrator_2d  # noqa: F401  (re-exported for the tests)
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from designer import chapter4 as c4
 from designer import graphs
-from designer.delay_dependent_design import Chapter4Spec, design_chapter4
+from designer.delay_lqr import Chapter4Spec, design_chapter4
 from tests.thesis import DENSE_LAPLACIAN, double_integrator_2d
 
 A, B = double_integrator_2d()
@@ -92,14 +92,14 @@ def test_theorem_4_3_1_properties():
                                    fixed_k=np.kron([[11.5156, 13.7394]], np.eye(2)))  # (4.100)
     assert ours.cost_bound <= printed.cost_bound + 1e-6  # not worse than at the printed gains
     doc = design_chapter4(Chapter4Spec("delay_independent", A, B, H1, Q, R, graphs.laplacian("ring", 5),
-                                       topology="ring"))
+                                       topology="ring")).to_dict()
     assert doc["stable_for_all_delays"] and doc["delay_bounds"]["exact"] == "inf"
 
 
 @pytest.mark.parametrize("method,tau", [("delay_dependent_fixed", 0.1), ("delay_dependent_varying", 0.1)])
 def test_certified_delays_are_below_the_exact_margin(method, tau):
     doc = design_chapter4(Chapter4Spec(method, A, B, H1, Q, R, graphs.laplacian("ring", 5), topology="ring",
-                                       tau=tau, tau_max=tau))
+                                       tau=tau, tau_max=tau)).to_dict()
     exact = doc["delay_bounds"]["exact"]
     assert not math.isinf(exact) and exact > tau
     if method == "delay_dependent_fixed":

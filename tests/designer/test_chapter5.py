@@ -4,8 +4,8 @@ import pytest
 from designer import chapter5 as c5
 from designer import graphs
 from designer.lmi import Verdict
-from designer.output_feedback_design import Chapter5Spec, design_chapter5
-from designer.simulate import DelayInput, simulate
+from designer.output_feedback import Chapter5Spec, design_chapter5
+from designer.simulator import DelayInput, simulate_law as simulate
 
 
 def plant_5_3() -> c5.OutputPlant:
@@ -71,7 +71,7 @@ def case_spec(case: str, evals: int, objective: str = "lmi") -> Chapter5Spec:
 
 
 def test_case_a_reaches_the_thesis_objective_within_150_evaluations():
-    doc = design_chapter5(case_spec("A", 150))
+    doc = design_chapter5(case_spec("A", 150)).to_dict()
     assert doc["objective"] <= 29.8  # thesis: k1 = 18.33, k2 = 11.29, tau = 0.1667 -> J = 29.80
     assert doc["evaluations"] == len(doc["evaluation_log"]) == 150
     best = min((e for e in doc["evaluation_log"] if e["verdict"] == "feasible"), key=lambda e: e["objective"])
@@ -82,7 +82,7 @@ def test_case_a_reaches_the_thesis_objective_within_150_evaluations():
 
 
 def test_case_b_capped_and_the_exact_objective():
-    doc = design_chapter5(case_spec("B", 120, objective="exact"))
+    doc = design_chapter5(case_spec("B", 120, objective="exact")).to_dict()
     assert doc["feasibility"] == "exact" and "lmi_design" in doc
     assert doc["alpha"] <= doc["alpha_exact"] + 1e-12  # the exact search's own constraint
     if doc["alpha_certified"] is not None:
@@ -93,7 +93,7 @@ def test_case_b_capped_and_the_exact_objective():
 
 @pytest.mark.slow
 def test_case_b_full_budget_reproduces_the_thesis():
-    doc = design_chapter5(case_spec("B", 3000))
+    doc = design_chapter5(case_spec("B", 3000)).to_dict()
     # (5.61): k1 = 7.9936, k2 = 4.8889, tau = 0.2913, alpha = 0.7915 -> objective 1.9957
     assert doc["objective"] <= 1.99573 + 1e-5
     assert doc["alpha_certified"] <= doc["alpha_exact"]

@@ -3,7 +3,7 @@ import pytest
 
 from designer import graphs
 from designer.delay_bounds import NetworkDelayTest, exact_margin, lmi_delay_bound
-from designer.design import design_chapter3
+from designer.distributed_lqr import design_chapter3
 from designer.lmi import Verdict
 from designer.modal import ModalSystem, unique_blocks
 from tests.thesis import DENSE_LAPLACIAN, thesis_spec
@@ -11,7 +11,7 @@ from tests.thesis import DENSE_LAPLACIAN, thesis_spec
 
 def test_table_3_3(thesis_design):
     spec, d = thesis_design
-    b = d.delay_bounds(spec)
+    b = d.delay_bounds()
     assert round(b["implicit"], 3) == 0.145  # Proposition 3.4.1
     assert 0.20 <= b["discretized_np1"] < 0.21  # Proposition 3.4.2, n_p = 1: printed 0.20
     # Proposition 6 does not reproduce the printed 0.20 under any reading (ERRATA.md): a
@@ -28,7 +28,7 @@ def test_table_3_3(thesis_design):
 @pytest.mark.parametrize("q2,printed", [(50.0, 0.10), (75.0, 0.08)])
 def test_table_3_4_delay(q2, printed):
     spec = thesis_spec(Q2=q2 * np.eye(4), analysis_methods=("discretized", "exact"), n_parts=(1,))
-    b = design_chapter3(spec).delay_bounds(spec)
+    b = design_chapter3(spec).delay_bounds()
     assert b["discretized_np1"] <= b["exact"]
     if q2 == 75.0:
         assert int(b["discretized_np1"] * 100) / 100 == printed  # truncated to two decimals
@@ -46,7 +46,7 @@ def test_table_3_5(lap, topo, phi, cost, tau):
     d = design_chapter3(spec)
     np.testing.assert_allclose(np.diag(d.Phi), [phi, phi], atol=1e-4)
     assert round(d.cost_closed_loop, 1) == cost
-    b = d.delay_bounds(spec)
+    b = d.delay_bounds()
     assert int(b["discretized_np1"] * 100) / 100 == tau
     assert b["discretized_np1"] <= b["exact"]
 
@@ -63,9 +63,9 @@ def test_axes_decouple_into_blocks(thesis_design):
 def test_exact_margin_modal_equals_network(thesis_design):
     spec, d = thesis_design
     system = ModalSystem(F=spec.A - spec.B @ d.K, G=spec.B @ d.Phi @ d.K, spectrum=d.spectrum)
-    from designer.delay_margin import delay_margin
+    from designer.characteristic import delay_margin
     a0, a1 = system.network(spec.laplacian)
-    assert delay_margin(a0, a1) == pytest.approx(exact_margin(system).tau, rel=1e-8)
+    assert delay_margin(a0, a1).tau == pytest.approx(exact_margin(system).tau, rel=1e-8)
 
 
 def test_vertex_certificate_is_sound_and_no_better(thesis_design):

@@ -3,7 +3,7 @@ import pytest
 
 from designer import delay_lmis
 from designer.bisection import bisect
-from designer.delay_margin import delay_margin
+from designer.characteristic import delay_margin
 from designer.lmi import Verdict
 
 GKC_A0 = np.array([[-2.0, 0.0], [0.0, -0.9]])
@@ -19,7 +19,7 @@ def largest(method, a0, a1, hi, n_parts=1, tol=1e-4):
 def test_discretized_reproduces_gu_kharitonov_chen(n_parts, expected):
     # ERRATA.md sanity check: r_max 6.0593 / 6.1655 / 6.1712 for n_p = 1 / 2 / 3, analytic 6.17258.
     # With the printed "+" in (B.44) the test would certify beyond the analytic limit.
-    exact = delay_margin(GKC_A0, GKC_A1)
+    exact = delay_margin(GKC_A0, GKC_A1).tau
     tau = largest("discretized", GKC_A0, GKC_A1, exact, n_parts)
     assert tau == pytest.approx(expected, abs=2e-4)
     assert tau < exact
@@ -27,7 +27,7 @@ def test_discretized_reproduces_gu_kharitonov_chen(n_parts, expected):
 
 @pytest.mark.parametrize("method", ["implicit", "descriptor"])
 def test_other_methods_are_below_the_analytic_limit(method):
-    exact = delay_margin(GKC_A0, GKC_A1)
+    exact = delay_margin(GKC_A0, GKC_A1).tau
     tau = largest(method, GKC_A0, GKC_A1, exact)
     assert 0 < tau < exact
 
@@ -50,7 +50,7 @@ def test_feasibility_is_certified_by_eigenvalues():
 
 def test_vertices_share_variables():
     # the vertex LMI at {A1, 2 A1} certifies both, so it is at most the harder one's bound
-    exact = min(delay_margin(GKC_A0, GKC_A1), delay_margin(GKC_A0, 2 * GKC_A1))
+    exact = min(delay_margin(GKC_A0, GKC_A1).tau, delay_margin(GKC_A0, 2 * GKC_A1).tau)
     lmi = delay_lmis.implicit(GKC_A0, [GKC_A1, 2 * GKC_A1])
     both = bisect(lambda t: (lmi.check(t), ""), 1e-3, exact, 1e-4).tau
     single = largest("implicit", GKC_A0, 2 * GKC_A1, exact)

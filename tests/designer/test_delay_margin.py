@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from designer import graphs
-from designer.delay_margin import (characteristic_roots, crossings, delay_margin, spectral_abscissa,
+from designer.characteristic import (characteristic_roots, crossings, delay_margin, spectral_abscissa,
                                    stability_intervals)
 
 
 def test_scalar_delayed_integrator():
     # x' = -x(t - tau): margin pi / 2, crossing frequency 1
     a0, a1 = np.zeros((1, 1)), -np.ones((1, 1))
-    assert delay_margin(a0, a1) == pytest.approx(math.pi / 2, rel=1e-12)
+    assert delay_margin(a0, a1).tau == pytest.approx(math.pi / 2, rel=1e-12)
     (c,) = crossings(a0, a1)
     assert c.omega == pytest.approx(1.0, rel=1e-12)
 
@@ -20,21 +20,21 @@ def test_scalar_delayed_integrator():
 def test_scalar_consensus_margin_is_pi_over_2_lambda_max(topology, n):
     # x' = -L x(t - tau): every nonzero mode x' = -lambda x(t - tau) has margin pi / (2 lambda)
     spec = graphs.spectrum(graphs.laplacian(topology, n), topology)
-    margin = min(delay_margin(np.zeros((1, 1)), -lam * np.ones((1, 1))) for lam in spec.nonzero)
+    margin = min(delay_margin(np.zeros((1, 1)), -lam * np.ones((1, 1))).tau for lam in spec.nonzero)
     assert margin == pytest.approx(math.pi / (2 * spec.lambda_max), rel=1e-12)
 
 
 def test_gkc_book_example():
     # Gu, Kharitonov & Chen: analytic delay limit 6.17258 (ERRATA.md, chapter 5 note)
     a0, a1 = np.array([[-2.0, 0.0], [0.0, -0.9]]), np.array([[-1.0, 0.0], [-1.0, -1.0]])
-    assert delay_margin(a0, a1) == pytest.approx(6.17258, abs=5e-6)
+    assert delay_margin(a0, a1).tau == pytest.approx(6.17258, abs=5e-6)
 
 
 def test_unstable_without_delay_and_delay_independent():
-    assert delay_margin(np.array([[1.0]]), np.array([[-0.5]])) == 0.0
+    assert delay_margin(np.array([[1.0]]), np.array([[-0.5]])).tau == 0.0
     # |a1| < -a0: stable for every delay (no root ever reaches the axis)
-    assert delay_margin(np.array([[-2.0]]), np.array([[1.0]])) == math.inf
-    assert delay_margin(np.array([[-1.0]]), np.zeros((1, 1))) == math.inf
+    assert delay_margin(np.array([[-2.0]]), np.array([[1.0]])).tau == math.inf
+    assert delay_margin(np.array([[-1.0]]), np.zeros((1, 1))).tau == math.inf
 
 
 def _margin_by_sign_change(a0, a1, hi, steps=400):
@@ -58,7 +58,7 @@ def test_frequency_crossing_agrees_with_spectral_discretisation(seed):
     a1 = rng.normal(size=(n, n)) * 3.0
     while np.max(np.linalg.eigvals(a0 + a1).real) >= 0:
         a1 *= 0.5
-    tau = delay_margin(a0, a1)
+    tau = delay_margin(a0, a1).tau
     if math.isinf(tau):  # delay-independent: stable at a spread of delays
         assert all(spectral_abscissa(a0, a1, t) < 0 for t in (0.3, 1.0, 3.0, 10.0))
         return

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from designer import graphs, lqr
-from designer.delay_margin import is_hurwitz
+from designer.characteristic import is_hurwitz
 from designer.distributed_gain import theorem_3_3_1
 from tests.thesis import thesis_spec
 

@@ -4,7 +4,9 @@ import pytest
 from designer.delay_bounds import network_spectral_abscissa
 from designer.metrics import decay_rate
 from designer.modal import ModalSystem
-from designer.simulate import DelayInput, LinearDelayLaw, SimulationError, simulate
+from designer.laws import LinearDelayLaw
+from designer.errors import SimulationError
+from designer.simulator import DelayInput, simulate_law as simulate
 from tests.thesis import thesis_spec
 
 
@@ -30,7 +32,7 @@ def test_scalar_dde_matches_the_method_of_steps(dt):
 
 
 def thesis_loop(tau, duration, dt=1e-3, relative=True, seed=1):
-    from designer.design import design_chapter3
+    from designer.distributed_lqr import design_chapter3
 
     spec = thesis_spec(analysis_methods=())
     d = _design(spec, design_chapter3)
@@ -107,7 +109,7 @@ def test_delay_below_the_step_is_extrapolated_accurately():
     dt, tau = 1e-3, 5e-4
     traj = simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
                     2.0, dt, DelayInput.fixed(tau))
-    from designer.delay_margin import characteristic_roots
+    from designer.characteristic import characteristic_roots
 
     s = characteristic_roots(np.zeros((1, 1)), -np.ones((1, 1)), tau, count=1)[0].real
     assert traj.x[-1, 0, 0] == pytest.approx(np.exp(2 * s), rel=2e-3)

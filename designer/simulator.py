@@ -1,13 +1,12 @@
 """Offline reference simulator of the delayed network: fixed-step RK4 with an exact history buffer.
 
-Every agent is x_i' = A x_i + B u_i with the linear delayed law
+Every agent is x_i' = A x_i + B u_i with the delayed law of :mod:`designer.laws` on states,
 
     u_i = -F0 x_i(t) + F1 x_i(t - tau_ii(t)) - G z_i + v_i,
     z_i = sum_{j in J_i} (x_i(t - tau_ij(t)) - x_j(t - tau_ij(t))),
 
-which covers chapter 3 (3.58) (F0 = K, F1 = 0, G = Phi K), chapter 4 (4.5) (G = H), chapter 5
-(5.9) (F0 = K1 C, F1 = K2 C, G = -beta K2 C, v_i = K2 d_i) and the plain LQR baseline (G = 0).
-With a shared delay (per_link = false) z = (L (x) I) X(t - tau), i.e. (3.59)-(3.62).
+(chapters 3, 4 and 5: (3.58), (4.5), (5.9)); with a shared delay (per_link = false)
+z = (L (x) I) X(t - tau), i.e. (3.59)-(3.62).
 
 Delayed values between grid points come from cubic Hermite interpolation of the stored states and
 derivatives (fourth-order accurate, like RK4 itself); before t = 0 the history is x(theta) = x(0).
@@ -23,17 +22,8 @@ from typing import Callable
 
 import numpy as np
 
-
-class SimulationError(ValueError):
-    """Inputs the simulator cannot integrate (bad step, delay below the step, wrong shapes)."""
-
-
-@dataclass(frozen=True)
-class LinearDelayLaw:
-    F0: np.ndarray  # m x n, on x_i(t)
-    F1: np.ndarray  # m x n, on x_i(t - tau_ii)
-    G: np.ndarray  # m x n, on z_i
-    offsets: np.ndarray | None = None  # N x m constant inputs v_i
+from designer.errors import SimulationError
+from designer.laws import LinearDelayLaw
 
 
 @dataclass(frozen=True)
@@ -130,10 +120,41 @@ class _History:
         return np.where(theta[:, None] <= 0.0, h[0, agents], out)
 
 
-def simulate(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.ndarray,
-             x0: np.ndarray, duration: float, dt: float, delay: DelayInput) -> Trajectory:
-    """Integrate the network on [0, duration] with step dt; see the module docstring."""
-    n_agents, n = x0.shape
+class _Network:
+    """The delayed terms of every agent at a time t: its own delayed state, z_i and the delays."""
+
+    def __init__(self, hist: _History, laplacian: np.ndarray, delay: DelayInput, own: bool) -> None:
+        self.hist, self.delay, self.own = hist, delay, own
+        lap = np.asarray(laplacian, float)
+        if lap.shape[0] > 64:
+            import scipy.sparse as sp
+
+            lap = sp.csr_matrix(lap)
+        self.lap = lap
+        self.links = np.array(delay.links, dtype=int).reshape(-1, 2)
+        self.agents = np.arange(laplacian.shape[0])
+
+    def delayed(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
+        """(own delayed state, z, applied delay) at time t for current state x."""
+        delay, hist = self.delay, self.hist
+        if delay.tau_max == 0.0:
+            return x, self.lap @ x, 0.0
+        if delay.shared is not None:
+            tau = float(delay.shared(t))
+            xd = hist.at(t - tau)
+            return xd, self.lap @ xd, tau
+        tau = np.asarray(delay.per_link(t), float)
+        rec, snd = self.links[:, 0], self.links[:, 1]
+        theta = t - tau
+        z = np.zeros_like(x)
+        np.add.at(z, rec, hist.at_each(theta, rec) - hist.at_each(theta, snd))
+        xd = hist.at_each(t - np.asarray(delay.own(t), float), self.agents) if self.own else x
+        return xd, z, tau
+
+
+def _check_inputs(x0: np.ndarray, laplacian: np.ndarray, duration: float, dt: float, delay: DelayInput) -> int:
+    """The number of steps; SimulationError for inputs the simulator cannot integrate."""
+    n_agents = x0.shape[0]
     if laplacian.shape != (n_agents, n_agents):
         raise SimulationError(f"Laplacian is {laplacian.shape}, x0 has {n_agents} agents")
     if not dt > 0 or not duration > 0:
@@ -143,54 +164,35 @@ def simulate(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.nd
         raise SimulationError(f"duration {duration} is not a whole number of steps dt = {dt}")
     if delay.tau_min < 0:
         raise SimulationError(f"delays must be >= 0, got a minimum of {delay.tau_min:g} s")
-    m = b.shape[1]
-    offsets = np.zeros((n_agents, m)) if law.offsets is None else np.asarray(law.offsets, float)
-    f0t, f1t, gt, bt = law.F0.T, law.F1.T, law.G.T, b.T
-    has_f1 = bool(np.any(law.F1))
-    # closed-loop form of x' = A x + B u: x' = x M0 + xd M1 - z MG + c
-    m0, m1, mg, c = a.T - f0t @ bt, f1t @ bt, gt @ bt, offsets @ bt
-    hist = _History(steps, x0.astype(float), dt)
-    us = np.zeros((steps + 1, n_agents, m))
+    return steps
+
+
+def simulate_law(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.ndarray,
+                 x0: np.ndarray, duration: float, dt: float, delay: DelayInput) -> Trajectory:
+    """Integrate the network on [0, duration] with step dt; see the module docstring."""
+    x0 = np.asarray(x0, float)
+    laplacian = np.asarray(laplacian, float)
+    steps = _check_inputs(x0, laplacian, duration, dt, delay)
+    law = law.on_states()
+    n_agents, n = x0.shape
+    offsets = np.zeros((n_agents, b.shape[1])) if law.offsets is None else law.offsets
+    at, bt = a.T, b.T
+    hist = _History(steps, x0, dt)
+    net = _Network(hist, laplacian, delay, law.uses_own)
+    us = np.zeros((steps + 1, n_agents, b.shape[1]))
     zs = np.zeros((steps + 1, n_agents, n))
-    shared = delay.shared is not None
-    links = np.array(delay.links, dtype=int).reshape(-1, 2)
-    taus = np.zeros(steps + 1) if shared else np.zeros((steps + 1, len(links)))
-    no_delay = delay.tau_max == 0.0
-    lap = np.asarray(laplacian, float)
-    if n_agents > 64:
-        import scipy.sparse as sp
-
-        lap = sp.csr_matrix(lap)
-
-    def delayed(t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
-        """(own delayed state, z, applied delay) at time t for current state x."""
-        if no_delay:
-            return x, lap @ x, 0.0
-        if shared:
-            tau = float(delay.shared(t))
-            xd = hist.at(t - tau)
-            return xd, lap @ xd, tau
-        tau = np.asarray(delay.per_link(t), float)
-        rec, snd = links[:, 0], links[:, 1]
-        theta = t - tau
-        z = np.zeros_like(x)
-        np.add.at(z, rec, hist.at_each(theta, rec) - hist.at_each(theta, snd))
-        xd = hist.at_each(t - np.asarray(delay.own(t), float), np.arange(n_agents)) if has_f1 else x
-        return xd, z, tau
+    taus = np.zeros(steps + 1) if delay.shared is not None else np.zeros((steps + 1, len(net.links)))
 
     def deriv(t: float, x: np.ndarray) -> np.ndarray:
-        xd, z, _ = delayed(t, x)
-        out = x @ m0 - z @ mg + c
-        return out + xd @ m1 if has_f1 else out
+        xd, z, _ = net.delayed(t, x)
+        return x @ at + law.input(x, z, xd, offsets) @ bt
 
     def record(k: int, t: float, x: np.ndarray) -> np.ndarray:
         """Inputs at grid point k (for the record) and the derivative there."""
-        xd, z, tau = delayed(t, x)
-        u = offsets - x @ f0t - z @ gt
-        if has_f1:
-            u = u + xd @ f1t
+        xd, z, tau = net.delayed(t, x)
+        u = law.input(x, z, xd, offsets)
         us[k], zs[k], taus[k] = u, z, tau
-        return x @ a.T + u @ bt
+        return x @ at + u @ bt
 
     half = 0.5 * dt
     x = hist.hd[0, 0]
@@ -208,4 +210,48 @@ def simulate(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: np.nd
     hist.complete = steps - 1
     hist.hd[steps, 1] = record(steps, steps * dt, x)
     return Trajectory(t=np.arange(steps + 1) * dt, x=hist.h.copy(), u=us, z=zs, tau=taus,
-                      links=tuple(map(tuple, links.tolist())))
+                      links=tuple(map(tuple, net.links.tolist())))
+
+
+def simulate(design, x0, duration: float, *, tau: float | None = None, delay: DelayInput | None = None,
+             dt: float = 1e-3, relative: bool = True) -> Trajectory:
+    """The reference simulation of a design's network from x0, under a fixed or time-varying delay.
+
+    Parameters
+    ----------
+    design : DistributedLqrDesign, DelayLqrDesign or OutputFeedbackDesign
+        A result of :func:`designer.distributed_lqr`, :func:`designer.delay_lqr` or
+        :func:`designer.delayed_output_feedback`: its plant, graph and ``law`` are simulated.
+    x0 : array_like, (N, n)
+        Initial states; the history before t = 0 is x(theta) = x0.
+    duration : float
+        Seconds, a whole number of steps ``dt``.
+    tau : float, optional
+        A fixed delay on every link (s); chapter 5 designs default to their designed delay.
+    delay : DelayInput, optional
+        Any delay schedule instead of ``tau``.
+    relative : bool
+        False drops z_i (the plain LQR baseline of chapters 3 and 4).
+
+    Returns
+    -------
+    Trajectory
+        Times t, states x (K+1, N, n), inputs u, relative information z and the delays applied.
+
+    Examples
+    --------
+    >>> from designer import distributed_lqr
+    >>> A = [[0, 1], [0, 0]]; B = [[0], [1]]
+    >>> L = [[1, -1], [-1, 1]]
+    >>> d = distributed_lqr(A, B, L, Q1=1.0, Q2=1.0, R=1.0)
+    >>> traj = simulate(d, [[1.0, 0.0], [-1.0, 0.0]], 20.0, tau=0.1, dt=0.01)
+    >>> bool(abs(traj.x[-1]).max() < 1e-3)
+    True
+    """
+    if delay is None:
+        tau = getattr(design, "tau", None) if tau is None else tau
+        if tau is None:
+            raise SimulationError("give tau (a fixed delay, s) or a delay schedule")
+        delay = DelayInput.fixed(float(tau))
+    law = design.law if relative else design.baseline_law
+    return simulate_law(design.A, design.B, law, design.laplacian, x0, duration, dt, delay)
