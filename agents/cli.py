@@ -274,7 +274,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise ScenarioError(f"--rerun: only the soak suite has a live view; drop it for {args.suite}")
         rerun_view.parse_mode(args.rerun)
     if args.duration is not None:
-        from agents.bench_soak import MIN_DURATION_S, MIN_WINDOW_S, WARM_UP_S
+        from agents.bench.soak import MIN_DURATION_S, MIN_WINDOW_S, WARM_UP_S
 
         if args.suite != "soak":
             raise ScenarioError(f"--duration: only the soak suite runs for a chosen time; drop it for {args.suite}")

@@ -115,6 +115,7 @@ class LaunchOptions:
     recorder: bool = True
     env: dict = field(default_factory=dict)
     clock_skew: dict = field(default_factory=dict)  # fault injection: {agent: seconds its clock runs ahead}
+    stall: dict = field(default_factory=dict)  # fault injection: {agent: "SECONDS:EVERY"}, a slow agent
     restart: bool = False  # restart an agent that dies mid-run (it rejoins; the replay marks the gap)
 
 
@@ -122,9 +123,10 @@ def _start_agent(rundir: Path, i: int, segment: int, seed_port: int, run_id: str
                  opts: LaunchOptions) -> subprocess.Popen:
     from agents.recording import segment_name
 
+    stall = ["--stall", opts.stall[i]] if i in opts.stall else []
     return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i),
                    "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
-                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0)))],
+                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0))), *stall],
                   rundir / segment_name(i, segment, "log"), opts.env)
 
 
@@ -133,6 +135,39 @@ def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
 
     return subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.DEVNULL, stderr=open(log, "w"),
                             env={**os.environ, **env} if env else None)
+
+
+def _prepare(scenario: Scenario, rundir: Path, design_doc: dict, overrides: dict | None) -> None:
+    """The run directory: scenario.toml (with its data files), overrides.json, design.json."""
+    from agents.files import write_json, write_text
+
+    rundir.mkdir(parents=True, exist_ok=True)
+    write_text(rundir / "scenario.toml", scenario.source)
+    scenario.copy_data_files(rundir)  # a delay trace, a Zenoh config: the agents read them there
+    write_json(rundir / "overrides.json", overrides or {})
+    write_json(rundir / "design.json", design_doc)
+
+
+def _publish_t0(session, run_id: str, subs: list) -> float:
+    """t0 a little in the future, sent (and served to late joiners and restarted agents)."""
+    t0 = time.monotonic() + START_MARGIN
+    payload = start_payload(t0)
+    subs.append(session.declare_queryable(keys.start(run_id), lambda q: q.reply(keys.start(run_id), payload)))
+    for _ in range(5):  # repeated: a subscriber that matched late still gets it
+        session.put(keys.start(run_id), payload)
+        time.sleep(0.05)
+    return t0
+
+
+def _late_counter(late: dict[int, int]):
+    """The telemetry subscriber's callback: each agent's late ticks, for the progress line."""
+    def on_telemetry(sample) -> None:
+        try:
+            doc = json.loads(sample.payload.to_bytes())
+            late[int(doc["agent"])] = int(doc["late_ticks"])
+        except (ValueError, KeyError, TypeError):
+            pass
+    return on_telemetry
 
 
 def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: dict | None = None,
@@ -144,11 +179,7 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
         raise LaunchError(str(exc)) from None
     opts = replace(opts, env={**alloc_env, **opts.env})
     install_signal_handlers()
-    rundir.mkdir(parents=True, exist_ok=True)
-    (rundir / "scenario.toml").write_text(scenario.source)
-    scenario.copy_data_files(rundir)  # a delay trace, a Zenoh config: the agents read them there
-    (rundir / "overrides.json").write_text(json.dumps(overrides or {}) + "\n")
-    (rundir / "design.json").write_text(json.dumps(design_doc, indent=2) + "\n")
+    _prepare(scenario, rundir, design_doc, overrides)
     run_id = opts.run_id or rundir.name.replace(".", "_")
     n = scenario.graph.n
     local = list(range(n)) if opts.only_agents is None else list(opts.only_agents)
@@ -157,20 +188,10 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
     info: dict = {"run_id": run_id, "agents": n, "local_agents": local, "exit_codes": {}, "died": {},
                   "interrupted": False, "allocator": alloc}
     late: dict[int, int] = {}
-    start_signal = StartSignal()  # a joining launcher learns t0 like its agents do
-
-    def on_telemetry(sample) -> None:
-        try:
-            doc = json.loads(sample.payload.to_bytes())
-            late[int(doc["agent"])] = int(doc["late_ticks"])
-        except (ValueError, KeyError, TypeError):
-            pass
-
-    server = None
+    server = token = None
     listeners: dict[str, subprocess.Popen] = {}  # the recorder, and the viewer unless --rerun off
     with open_session(scenario.network.session_config(seed_port, seed_port)) as session:
-        token = None
-        subs = [session.declare_subscriber(keys.all_telemetry(run_id), on_telemetry)]
+        subs = [session.declare_subscriber(keys.all_telemetry(run_id), _late_counter(late))]
         if not opts.join:  # the run's reference clock (t0 is on it); agents estimate their offsets from it
             subs.append(serve_clock(session, run_id, RunClock(t0=0.0)))
         try:
@@ -187,28 +208,18 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
 
                 server = FileServer(session, run_id, rundir, local)
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; waiting for t0 from the primary launcher")
+                start_signal = StartSignal()  # a joining launcher learns t0 like its agents do
                 subs.extend(start_signal.declare(session, run_id))
                 if not start_signal.wait(session, run_id, opts.barrier_timeout):
                     raise LaunchError(f"no t0 from the primary launcher within {opts.barrier_timeout} s")
                 t0 = start_signal.t0
             else:
                 token = session.liveliness().declare_token(keys.launcher_alive(run_id))
-                t0 = time.monotonic() + START_MARGIN
-                payload = start_payload(t0)
-                # late joiners and restarted agents ask for t0
-                subs.append(session.declare_queryable(keys.start(run_id), lambda q: q.reply(keys.start(run_id), payload)))
-                for _ in range(5):  # repeated: a subscriber that matched late still gets it
-                    session.put(keys.start(run_id), payload)
-                    time.sleep(0.05)
+                t0 = _publish_t0(session, run_id, subs)
                 say(f"all {n} agents alive after {info['barrier_seconds']:.1f} s; t0 in {START_MARGIN} s")
             info["t0_monotonic"] = t0
             _wait(procs, t0, scenario.run.duration, late, info, say, start_agent if opts.restart else None)
-            if server is not None:
-                info["collected_by_primary"] = _serve_until_collected(session, run_id, server, say)
-            elif len(local) < n:  # a split run: the joining launchers' agents' files, into this run directory
-                from agents.collect import collect
-
-                info["collected"] = collect(session, run_id, rundir, set(range(n)) - set(local), say)
+            _gather(session, run_id, rundir, server, local, n, info, say)
         except SystemExit:
             info["interrupted"] = True
             say("interrupted: stopping every process (their files are kept)")
@@ -218,13 +229,23 @@ def launch(scenario: Scenario, rundir: Path, design_doc: dict, say, overrides: d
                 _stop(listeners.values(), {"exit_codes": {}}, listeners)
                 for name, p in listeners.items():
                     info[f"{name}_exit_code"] = p.returncode
-            for s in subs:
-                s.undeclare()
+            for sub in subs:
+                sub.undeclare()
             if server is not None:
                 server.close()
             if token is not None:
                 token.undeclare()
     return info
+
+
+def _gather(session, run_id: str, rundir: Path, server, local: list[int], n: int, info: dict, say) -> None:
+    """After the run: a joining launcher serves its agents' files; the primary of a split run collects them."""
+    if server is not None:
+        info["collected_by_primary"] = _serve_until_collected(session, run_id, server, say)
+    elif len(local) < n:  # a split run: the joining launchers' agents' files, into this run directory
+        from agents.collect import collect
+
+        info["collected"] = collect(session, run_id, rundir, set(range(n)) - set(local), say)
 
 
 def _serve_until_collected(session, run_id: str, server, say) -> bool:

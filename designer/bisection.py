@@ -1,6 +1,6 @@
 """Bisection for the largest certified delay (Table 3.1), with tri-state verdicts.
 
-The interval [lo, hi] always has a proven-feasible lo. A step that is infeasible *or unknown*
+The interval [lo, hi] always has a proven-feasible lo. A step that is not proven feasible
 moves hi down; only a proven-feasible step moves lo up, so an "unknown" can never become the bound.
 The loop stops when hi - lo <= tol. Feasibility is assumed monotone in tau (ERRATA.md); the log of
 every step (tau, verdict, solver status, seconds, detail) is kept so that a violation can be seen.

@@ -8,7 +8,7 @@ discretized functional (Prop. 5, appendix B) on the alpha-shifted system (5.33)
     x' = (A0 + alpha I) x + e^{alpha tau} A_i x(t - tau),
 one LMI per distinct eigenvalue on one decoupled axis, hardest (largest lambda) first, stopping at
 the first mode not certified. The gains come from scipy's DIRECT (original variant) on the
-objectives (5.55) (Case A, alpha fixed) and (5.56) (Case B, alpha searched), with infeasible points
+objectives (5.55) (Case A, alpha fixed) and (5.56) (Case B, alpha searched), with points not certified
 penalised; every evaluation is logged here, and the best point is taken from that log.
 """
 
@@ -174,7 +174,7 @@ def search(case: str, bounds: dict[str, tuple[float, float]], weights: tuple[flo
            on_eval: Callable[[int, float], None] | None = None) -> SearchResult:
     """DIRECT (original, ``locally_biased=False``) on (5.55) (case "A") or (5.56) (case "B").
 
-    ``feasible(k1, k2, tau, alpha)`` is the constraint; infeasible points cost PENALTY. The budget is
+    ``feasible(k1, k2, tau, alpha)`` is the constraint; points not certified cost PENALTY. The budget is
     ``max_evaluations`` counted here (scipy's own count overshoots on penalty plateaus), and the
     best point is the best logged feasible evaluation (ERRATA.md on scipy's ``res.x``).
     """

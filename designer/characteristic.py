@@ -27,6 +27,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
+from designer.errors import InputError
+
 TWO_PI = 2.0 * math.pi
 #: |Re (ds/dtau)^-1| below this fraction of its modulus: the root touches the axis and goes back
 TOUCH_RTOL = 1e-7
@@ -325,10 +327,12 @@ def delay_margin(A0, A1, *, horizon: float | None = None) -> DelayMargin:
 
 
 def _square_pair(a0, a1) -> tuple[np.ndarray, np.ndarray]:
-    a0, a1 = np.atleast_2d(np.asarray(a0, float)), np.atleast_2d(np.asarray(a1, float))
-    if a0.ndim != 2 or a0.shape[0] != a0.shape[1] or a1.shape != a0.shape:
-        raise ValueError(f"A0 and A1 must be square and of one size, got {a0.shape} and {a1.shape}")
-    return a0, a1
+    from designer.arrays import matrix
+
+    a0 = matrix("A0", a0)
+    if a0.shape[0] != a0.shape[1]:
+        raise InputError(f"A0: must be square, got {a0.shape[0]}x{a0.shape[1]}")
+    return a0, matrix("A1", a1, a0.shape)
 
 
 def _interval_horizon(a0: np.ndarray, a1: np.ndarray, found: list[Crossing],

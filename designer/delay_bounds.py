@@ -113,17 +113,16 @@ class NetworkDelayTest:
         return sum(t.decision_variables for _, t in self._tests)
 
     def __call__(self, tau: float) -> tuple[LmiCheck, str]:
-        seconds, unknown = 0.0, ""
-        status = "optimal"
+        """Every mode (hardest first) until one is not certified: the network is certified at tau
+        only if all are."""
+        seconds = 0.0
         for label, test in self._tests:
             res = test.check(tau)
             seconds += res.seconds
-            if res.verdict is Verdict.INFEASIBLE:
-                return LmiCheck(Verdict.INFEASIBLE, res.margin, res.status, seconds), f"{label}: infeasible"
-            if res.verdict is Verdict.UNKNOWN and not unknown:
-                unknown, status = f"{label}: unknown ({res.status}, t={res.margin})", res.status
-        verdict = Verdict.UNKNOWN if unknown else Verdict.FEASIBLE
-        return LmiCheck(verdict, None, status, seconds), unknown
+            if res.verdict is not Verdict.FEASIBLE:
+                return (LmiCheck(res.verdict, res.margin, res.status, seconds),
+                        f"{label}: not certified ({res.status}, t={res.margin})")
+        return LmiCheck(Verdict.FEASIBLE, None, "optimal", seconds), ""
 
 
 def lmi_delay_bound(test: NetworkDelayTest, exact: float, tol: float = 1e-4,

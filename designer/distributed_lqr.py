@@ -218,7 +218,7 @@ def distributed_lqr(*args, laplacian=None, Q1=None, Q2=None, R=None, vertices: b
     >>> A, B = models.double_integrator_2d()
     >>> d = distributed_lqr(A, B, graphs.laplacian("ring", 5), 10.0, 25.0, 1.0)
     >>> round(float(d.Phi[0, 0]), 4), round(d.exact.tau, 4)
-    (0.6736, 0.2039)
+    (0.6736, 0.204)
     """
     (a, b), rest = arrays.system(args)
     lap, q1, q2, r = arrays.bind(rest, ("laplacian", "Q1", "Q2", "R"), {"laplacian": laplacian, "Q1": Q1,

@@ -34,6 +34,7 @@ class LinearDelayLaw:
     offsets: np.ndarray | None = None  # N x m constant inputs v_i
     C: np.ndarray | None = None  # p x n; None: w = x
     _t: tuple = field(default=(), init=False, repr=False, compare=False)
+    _own: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         f0, f1, g = (np.atleast_2d(np.asarray(m, float)) for m in (self.F0, self.F1, self.G))
@@ -43,11 +44,12 @@ class LinearDelayLaw:
         if self.offsets is not None:
             object.__setattr__(self, "offsets", np.atleast_2d(np.asarray(self.offsets, float)))
         object.__setattr__(self, "_t", (f0.T.copy(), f1.T.copy(), g.T.copy()))
+        object.__setattr__(self, "_own", bool(np.any(f1)))
 
     @property
     def uses_own(self) -> bool:
         """Whether u reads the agent's own delayed signal (F1 != 0: chapter 5)."""
-        return bool(np.any(self.F1))
+        return self._own
 
     def offset(self, agent: int) -> np.ndarray:
         """v_i of one agent (zeros without offsets)."""
@@ -56,7 +58,7 @@ class LinearDelayLaw:
         return self.offsets[agent]
 
     def input(self, x, z, own_delayed=None, offset=None) -> np.ndarray:
-        """u from x (n,) or (N, n), z and the own delayed signal (p,) or (N, p), and v.
+        """u from x (n,) or (N, n), z and the own delayed signal (p,) or (N, p) (arrays), and v.
 
         Examples
         --------
@@ -65,9 +67,9 @@ class LinearDelayLaw:
         array([-4.])
         """
         f0t, f1t, gt = self._t
-        u = -(np.asarray(x) @ f0t) - np.asarray(z) @ gt
-        if own_delayed is not None and self.uses_own:
-            u = u + np.asarray(own_delayed) @ f1t
+        u = -(x @ f0t) - z @ gt
+        if own_delayed is not None and self._own:
+            u = u + own_delayed @ f1t
         if offset is not None:
             u = u + offset
         return u

@@ -10,11 +10,16 @@ has t* > 0 (the trace normalisation bounds t; one cone per LMI). The verdict is
 - FEASIBLE   when the returned point passes an independent numpy eigenvalue check (every F_k(x*)
              has a positive smallest eigenvalue): the point itself is the proof, so a solve that
              Clarabel calls "optimal_inaccurate" still counts when its point verifies;
-- INFEASIBLE only when the solver reports optimal and t* < -``infeasible_margin``;
-- UNKNOWN    otherwise (any other status, a solver error, |t*| in the noise band, or a point that
-             fails the eigenvalue check).
+- UNKNOWN    otherwise: "not certified" (any status, a solver error, t* in the noise band, or a
+             point that fails the eigenvalue check).
 
-An UNKNOWN is never reported as a bound.
+Infeasibility is not decided here. x = 0, t = 0 is always feasible, so t* >= 0 and a negative t*
+never proves anything; the proof would be a dual certificate Z_k >= 0, not all zero, with
+sum_k <Z_k, F_k(x)> = 0 for every x (the theorem of alternatives). For these delay LMIs the best
+such Z (max s with Z_k >= s I) has s* = -t*, about -1e-10, at every uncertified delay tried: the
+certificates are singular, and a singular Z cannot be checked in floating point. So UNKNOWN is
+the only other verdict the solver gives; INFEASIBLE is kept for what eigenvalues decide (a loop
+unstable without delay). An UNKNOWN is never reported as a bound.
 """
 
 from __future__ import annotations
@@ -101,15 +106,13 @@ class StrictLmiSystem:
     problem, which is what makes bisection cheap.
     """
 
-    def __init__(self, positive: Sequence[cp.Expression], feasible_eig: float = 1e-9,
-                 infeasible_margin: float = 1e-7) -> None:
+    def __init__(self, positive: Sequence[cp.Expression], feasible_eig: float = 1e-9) -> None:
         self._positive = list(positive)
         self._t = cp.Variable()
         cons = [f >> self._t * np.eye(f.shape[0]) for f in self._positive]
         cons.append(sum(cp.trace(f) for f in self._positive) <= 1)  # normalisation: bounds t
         self.problem = cp.Problem(cp.Maximize(self._t), cons)
         self.feasible_eig = feasible_eig
-        self.infeasible_margin = infeasible_margin
 
     @property
     def size(self) -> int:
@@ -138,8 +141,6 @@ class StrictLmiSystem:
         t = float(t)
         if t > 0 and self._certified():  # a verified point proves feasibility, whatever the status
             return LmiCheck(Verdict.FEASIBLE, t, status, seconds)
-        if status == cp.OPTIMAL and t < -self.infeasible_margin:
-            return LmiCheck(Verdict.INFEASIBLE, t, status, seconds)
         return LmiCheck(Verdict.UNKNOWN, t, status, seconds)
 
     def _certified(self) -> bool:

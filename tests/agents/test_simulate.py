@@ -121,3 +121,24 @@ def test_chapter5_case_b_reaches_the_square_not_its_mirror(tmp_path):
     assert s["tau"] == design["tau"]  # the designed artificial delay is the one applied
     lo, hi = design["stable_tau_interval"]
     assert lo <= design["tau"] <= hi
+
+
+def test_the_library_simulates_what_zennet_simulate_records(short_run, tmp_path):
+    """distributed_lqr + simulate from Python give the trajectory `zennet simulate` writes for that design."""
+    from designer import distributed_lqr, simulate
+
+    sc = load(CONFIG)
+    d = distributed_lqr(sc.agent.A, sc.agent.B, sc.graph.laplacian, sc.design.Q1, sc.design.Q2, sc.design.R)
+    # the CLI's own design: the same Phi up to where Clarabel stops on the flat optimum (distributed_gain)
+    np.testing.assert_allclose(d.Phi, json.loads((short_run / "design.json").read_text())["Phi"], atol=1e-4)
+    (tmp_path / "design.json").write_text(json.dumps({"scenario": sc.name, **d.to_dict()}))
+    out = tmp_path / "sim"
+    assert main(["simulate", str(CONFIG), "--design", str(tmp_path / "design.json"), "-o", str(out),
+                 "--duration", "2", "--no-figures", "-q"]) == 0
+    x0 = sc.run.initial_states(sc.graph.n, 4, sc.agent.positions)
+    traj = simulate(d, x0, 2.0, tau=0.14, dt=sc.run.dt)
+    rec = read_run(out / "trajectory.mcap")
+    for i in range(sc.graph.n):
+        idx = np.round(rec.t[i] / traj.dt).astype(int)
+        np.testing.assert_allclose(rec.x[i], traj.x[idx, i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rec.u[i], traj.u[idx, i], rtol=0, atol=1e-12)

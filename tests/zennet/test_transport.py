@@ -11,7 +11,7 @@ import pytest
 
 from tests.conftest import report_line
 from tests.processes import seconds_to_exit_after_sigterm
-from zennet.probe import run_probes
+from agents.bench.probe import run_probes
 
 RATE = 200.0
 
@@ -128,7 +128,7 @@ def test_garbage_on_the_keys_is_counted_and_dropped(tmp_path):
 def _probe_seed_ports():
     out = subprocess.run(["ps", "-ww", "-eo", "args"], capture_output=True, text=True).stdout
     for line in out.splitlines():
-        if "zennet.probe" in line and "--run g" in line:
+        if "agents.bench.probe" in line and "--run g" in line:
             parts = line.split()
             yield int(parts[parts.index("--seed-port") + 1])
 
@@ -138,7 +138,7 @@ def test_probe_exits_within_a_second_of_sigterm(tmp_path):
 
     port = free_port()
     out = tmp_path / "p.json"
-    proc = subprocess.Popen([sys.executable, "-m", "zennet.probe", "--run", "s", "--id", "0", "--port", str(port),
+    proc = subprocess.Popen([sys.executable, "-m", "agents.bench.probe", "--run", "s", "--id", "0", "--port", str(port),
                              "--seed-port", str(port), "--neighbours", "1", "--duration", "60",
                              "--t0", repr(time.monotonic() + 0.5), "--out", str(out)])
     elapsed = seconds_to_exit_after_sigterm(proc, settle=3.0)

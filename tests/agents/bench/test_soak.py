@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from agents.bench_soak import FLAT_KIB_PER_MIN, MIN_WINDOW_S, WARM_UP_S, is_flat, late_fits
+from agents.bench.soak import FLAT_KIB_PER_MIN, MIN_WINDOW_S, WARM_UP_S, is_flat, late_fits
 
 
 def _series(rss, seconds=600.0, every=1.0, start=0.0):

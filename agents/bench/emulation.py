@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 LATE_LIMIT = 0.01
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def emulation_row(n: int, rate: float, duration: float, workdir: Path, say) -> dict:
@@ -51,11 +51,11 @@ def emulation_row(n: int, rate: float, duration: float, workdir: Path, say) -> d
 
 
 def bench_emulation(quick: bool, say) -> dict:
-    from agents.bench import _machine
+    from agents.bench.machine import machine
 
     duration = 5.0 if quick else 10.0
     sizes = (5, 10, 20) if quick else (5, 10, 15, 20, 30, 40, 60)
-    say(f"machine: {_machine()}")
+    say(f"machine: {machine()}")
     say(f"live thesis ring, {duration:g} s per row, late tick = woke > T/2 after its deadline, limit "
         f"{100 * LATE_LIMIT:g} %:")
     rows, largest = [], {}
@@ -71,5 +71,5 @@ def bench_emulation(quick: bool, say) -> dict:
     for rate, n in largest.items():
         say(f"largest N with < {100 * LATE_LIMIT:g} % late ticks at {rate} Hz: {n}"
             + (" (the largest size tried)" if n == sizes[-1] else ""))
-    return {"suite": "emulation", "quick": quick, "machine": _machine(), "late_limit": LATE_LIMIT,
+    return {"suite": "emulation", "quick": quick, "machine": machine(), "late_limit": LATE_LIMIT,
             "largest_agents": largest, "rows": rows}

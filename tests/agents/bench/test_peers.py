@@ -5,7 +5,7 @@ import math
 
 from scipy.stats import linregress
 
-from agents.bench_peers import KINDS, bench_peers
+from agents.bench.peers import KINDS, bench_peers
 
 
 def test_short_lived_peers_of_each_kind_are_heard_killed_and_measured():

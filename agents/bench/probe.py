@@ -168,7 +168,7 @@ def run_probes(neighbours: dict[int, list[int]], workdir: Path, rate: float = 20
         for i, nb in sorted(neighbours.items(), key=lambda kv: (join or {}).get(kv[0], -1.0)):
             if join and i in join:
                 time.sleep(max(0.0, t0 + join[i] - time.monotonic()))
-            cmd = [sys.executable, "-m", "zennet.probe", "--run", run_id, "--id", str(i), "--port", "0",
+            cmd = [sys.executable, "-m", "agents.bench.probe", "--run", run_id, "--id", str(i), "--port", "0",
                    "--seed-port", str(seed), "--neighbours", ",".join(map(str, nb)), "--rate", str(rate),
                    "--duration", str(duration), "--t0", repr(t0),
                    "--delay", json.dumps(delay or {"kind": "fixed", "tau": 0.1}),

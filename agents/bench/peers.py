@@ -121,7 +121,7 @@ def _one_kind(kind: str, n: int, batch: int, env: dict, say) -> dict:
     from zennet.session import free_port
 
     seed = free_port()
-    cmd = [sys.executable, "-m", "agents.bench_peers"]
+    cmd = [sys.executable, "-m", "agents.bench.peers"]
     exits: list[int] = []
     with subprocess.Popen([*cmd, "--host", str(seed)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                           text=True, env=env) as hostp:
@@ -161,17 +161,17 @@ def _one_kind(kind: str, n: int, batch: int, env: dict, say) -> dict:
 
 def bench_peers(quick: bool, say, peers: int | None = None, batch: int = BATCH) -> dict:
     """``peers`` short-lived peers of each kind (default 120, ``quick`` 30), RssAnon every ``batch``."""
-    from agents.bench import _machine
+    from agents.bench.machine import machine
     from agents.memory import allocator_env
 
     n = peers or (3 * BATCH if quick else 12 * BATCH)
     alloc_env, alloc = allocator_env()
     env = {**os.environ, **alloc_env}
-    say(f"machine: {_machine()}")
+    say(f"machine: {machine()}")
     say(f"peers: for each kind ({', '.join(KINDS)}), a fresh host and {n} short-lived Zenoh peers, one after "
         f"the other, each SIGKILLed after {PEER_LIFE_S:g} s; allocator {alloc}")
     kinds = {kind: _one_kind(kind, n, batch, env, say) for kind in KINDS}
-    result = {"suite": "peers", "quick": quick, "machine": _machine(), "allocator": alloc, "peers": n,
+    result = {"suite": "peers", "quick": quick, "machine": machine(), "allocator": alloc, "peers": n,
               "peer_life_s": PEER_LIFE_S, "kinds": kinds,
               "every_peer_heard": all(k["every_peer_heard"] for k in kinds.values()),
               "killed": all(k["killed"] for k in kinds.values())}
@@ -187,7 +187,7 @@ def bench_peers(quick: bool, say, peers: int | None = None, batch: int = BATCH) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m agents.bench_peers")
+    p = argparse.ArgumentParser(prog="python -m agents.bench.peers")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--host", type=int, metavar="SEED_PORT")
     g.add_argument("--peer", nargs=2, type=int, metavar=("SEED_PORT", "INDEX"))

@@ -1,17 +1,13 @@
-"""``zennet bench``: benchmarks measured as ratios within one run, printed and written as JSON."""
+"""``zennet bench designer``: the LMI formulations, the scaling in N, chapter 5 and the simulator."""
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import platform
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
+from agents.bench.machine import machine
 from designer import graphs
 from designer.delay_bounds import NetworkDelayTest, exact_margin, lmi_delay_bound
 from designer.distributed_lqr import Chapter3Spec, design_chapter3
@@ -29,11 +25,6 @@ def _thesis_spec(n: int = 5, vertices: bool = False) -> Chapter3Spec:
     a, b = MODELS["double_integrator_2d"]()
     return Chapter3Spec(A=a, B=b, laplacian=graphs.laplacian("ring", n), Q1=10 * np.eye(4),
                         Q2=25 * np.eye(4), R=np.eye(2), topology="ring", vertices=vertices)
-
-
-def _machine() -> dict:
-    return {"cpus": os.cpu_count(), "load_avg": os.getloadavg(), "python": platform.python_version(),
-            "machine": platform.machine()}
 
 
 def bench_modal_vs_network(quick: bool, say) -> dict:
@@ -194,7 +185,7 @@ def bench_simulator(quick: bool, say) -> list[dict]:
 
 
 def bench_designer(quick: bool, say) -> dict:
-    say(f"machine: {_machine()}")
+    say(f"machine: {machine()}")
     say("modal vs network-level formulation (thesis example, ring of 5):")
     comparison = bench_modal_vs_network(quick, say)
     say("design + all bounds for a ring of N agents (vertex variant):")
@@ -203,72 +194,5 @@ def bench_designer(quick: bool, say) -> dict:
     chapter5 = bench_chapter5(quick, say)
     say("reference simulator (thesis law, tau = 0.14 s, dt = 1 ms):")
     simulator = bench_simulator(quick, say)
-    return {"suite": "designer", "quick": quick, "machine": _machine(), "modal_vs_network": comparison,
+    return {"suite": "designer", "quick": quick, "machine": machine(), "modal_vs_network": comparison,
             "scaling": scaling, "chapter5": chapter5, "simulator": simulator}
-
-
-def _network_row(label: str, neighbours: dict, rate: float, delay: dict, duration: float, say) -> dict:
-    import tempfile
-
-    from zennet.probe import run_probes
-
-    load = os.getloadavg()
-    with tempfile.TemporaryDirectory() as tmp:
-        reports = run_probes(neighbours, Path(tmp), rate=rate, duration=duration, delay=delay)
-    lat = np.concatenate([np.array(link["latency_s"]) for r in reports.values() for link in r["links"].values()])
-    err = np.concatenate([np.array(r["errors_ms"]) for r in reports.values()])
-    gaps = sum(link["gaps"] for r in reports.values() for link in r["links"].values())
-    late = sum(link["late"] for r in reports.values() for link in r["links"].values())
-    row = {"setting": label, "processes": len(neighbours), "rate_hz": rate, "delay": delay,
-           "latency_p50_us": 1e6 * float(np.percentile(lat, 50)), "latency_p99_us": 1e6 * float(np.percentile(lat, 99)),
-           "delay_error_p50_ms": float(np.percentile(err, 50)), "delay_error_p99_ms": float(np.percentile(err, 99)),
-           "delay_error_max_ms": float(err.max()), "gaps": int(gaps), "late_samples": int(late),
-           "late_ticks": int(sum(r["late_ticks"] for r in reports.values())), "reports": len(reports),
-           "load_avg_before": load}
-    say(f"  {label:34s} lat p50 {row['latency_p50_us']:7.0f} us p99 {row['latency_p99_us']:7.0f} us  "
-        f"delay err p50 {row['delay_error_p50_ms']:.3f} p99 {row['delay_error_p99_ms']:.3f} ms  gaps {gaps} "
-        f"late {late}  load {load[0]:.2f}")
-    return row
-
-
-def bench_network(quick: bool, say) -> dict:
-    """Latency floor and applied-delay error of the transport on loopback (real Zenoh processes)."""
-    duration = 2.0 if quick else 5.0
-    pair = {0: [1], 1: [0]}
-    fixed = {"kind": "fixed", "tau": 0.1}
-    rows = []
-    for rate in (100.0, 200.0, 1000.0):
-        rows.append(_network_row(f"2 processes, {rate:g} Hz, fixed", pair, rate, fixed, duration, say))
-    for delay in ({"kind": "sinusoid", "mean": 0.1, "amplitude": 0.05, "omega": 1.0},
-                  {"kind": "uniform", "low": 0.05, "high": 0.15, "hold": 0.05, "seed": 1}):
-        rows.append(_network_row(f"2 processes, 200 Hz, {delay['kind']}", pair, 200.0, delay, duration, say))
-    for n in ((5, 10) if quick else (5, 10, 20)):
-        ring = {i: sorted({(i - 1) % n, (i + 1) % n}) for i in range(n)}
-        rows.append(_network_row(f"{n} processes (ring), 200 Hz, fixed", ring, 200.0, fixed, duration, say))
-    top = next(r for r in rows if r["setting"] == "2 processes, 200 Hz, fixed")
-    return {"suite": "network", "quick": quick, "machine": _machine(),
-            **{k: top[k] for k in ("latency_p50_us", "latency_p99_us", "delay_error_p50_ms", "delay_error_p99_ms")},
-            "rows": rows}
-
-
-def main(args: argparse.Namespace) -> int:
-    say = print
-    if args.suite == "emulation":
-        from agents.bench_emulation import bench_emulation
-
-        result = bench_emulation(args.quick, say)
-    elif args.suite == "peers":
-        from agents.bench_peers import bench_peers
-
-        result = bench_peers(args.quick, say)
-    elif args.suite == "soak":
-        from agents.bench_soak import bench_soak
-
-        result = bench_soak(args.quick, say, rerun=getattr(args, "rerun", None) or "save",
-                            duration=getattr(args, "duration", None))
-    else:
-        result = bench_network(args.quick, say) if args.suite == "network" else bench_designer(args.quick, say)
-    out = Path(args.output or f"bench-{args.suite}.json")
-    out.write_text(json.dumps(result, indent=2, default=float) + "\n")
-    say(f"wrote {out}")
-    return 0
