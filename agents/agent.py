@@ -43,11 +43,11 @@ from agents.designs import load_design
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
 from agents.recording import McapRecorder, segment_name
-from agents.simulate import link_delay_models
+from agents.simulate import link_delays
 from designer import graphs
 from designer.discretize import ZohPlant
 from designer.laws import LinearDelayLaw
-from zennet import codec, delay_models, jsonbytes, keys
+from zennet import codec, jsonbytes, keys
 from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
@@ -68,6 +68,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="fault injection: this agent's local clock runs SKEW seconds ahead")
     p.add_argument("--stall", default=None, metavar="SECONDS:EVERY",
                    help="fault injection: sleep SECONDS inside every EVERY-th tick (a slow agent)")
+    p.add_argument("--delay-offset", type=float, default=0.0, metavar="SECONDS",
+                   help="fault injection: every delay line of this agent holds its target delay plus SECONDS")
     return p.parse_args(argv)
 
 
@@ -104,6 +106,11 @@ class Agent:
         self.own_line.push(sample, t)
         return sample
 
+    def sample_counts(self) -> tuple[int, int]:
+        """(late, lost) samples so far over the agent's links, as its delay lines count them."""
+        return (sum(line.counters["late"] for line in self.lines.values()),
+                sum(line.counters["lost"] for line in self.lines.values()))
+
     def control(self, t: float) -> tuple[np.ndarray, np.ndarray, list[dict]]:
         """(u, z, the samples used) at t from the delay lines; the caller holds the receiver's lock."""
         i, used = self.i, []
@@ -129,22 +136,32 @@ class Agent:
         return self.u, z, used
 
 
-def build_agent(rundir: Path, i: int, run: str):
+@dataclass(frozen=True)
+class _Shifted:
+    """A delay schedule plus a constant: the fault of a link whose target delay is off."""
+
+    base: Callable[[float], float]
+    offset: float
+
+    def __call__(self, t: float) -> float:
+        return self.base(t) + self.offset
+
+
+def build_agent(rundir: Path, i: int, run: str, delay_offset: float = 0.0):
     """(scenario, the Agent of agent i) from the run directory's scenario.toml and design.json."""
     scenario = load_run_scenario(rundir)
     design = load_design(rundir / "design.json", scenario)
     a, b, c = scenario.agent.A, scenario.agent.B, scenario.agent.C
     law = design.law().on_outputs(c)
-    duration, period = scenario.run.duration, 1.0 / scenario.run.rate_hz
+    period = 1.0 / scenario.run.rate_hz
     neighbours = graphs.neighbours(scenario.graph.laplacian, i)
-    per_link = link_delay_models(scenario, duration) if scenario.delay.per_link else None
+    delays = link_delays(scenario, design.design_tau)  # the reference simulator's realisation
     d = scenario.delay
 
     def line_for(j: int) -> DelayLine:
-        if design.design_tau is not None:  # chapter 5: the designed delay
-            delay = delay_models.FixedDelay(design.design_tau)
-        else:  # the same realisation as the reference simulator's
-            delay = per_link[(i, j)] if per_link else d.model(duration)
+        delay = delays(i, j)
+        if delay_offset:  # fault injection: a systematic error on every link's target delay
+            delay = _Shifted(delay, delay_offset)
         return DelayLine(delay, interpolate=d.interpolation == "linear", stale_after=d.stale_after or 10 * period,
                          stale_policy=d.stale_policy, loss=d.loss if j != i else 0.0,
                          seed=scenario.run.seed * 7919 + i * 101 + j)
@@ -162,7 +179,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     install_signal_handlers()
     rundir = Path(args.rundir)
-    scenario, design, agent = build_agent(rundir, args.id, args.run_id)
+    scenario, design, agent = build_agent(rundir, args.id, args.run_id, args.delay_offset)
     i, run = args.id, args.run_id
     clock_box: list[RunClock] = []
     receiver = Receiver(run, agent.lines, lambda: clock_box[0].now() if clock_box else None,
@@ -267,8 +284,10 @@ def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Decl
         declared.pub.put(codec.encode(sample))
         with lock:
             u, z, used = agent.control(t)
+        late_samples, lost = agent.sample_counts()
         try:
-            recorder.tick(i, k, t, agent.x, u, z, used, timing={"deadline": deadline, "wake": wake, "late": bool(late)})
+            recorder.tick(i, k, t, agent.x, u, z, used, timing={"deadline": deadline, "wake": wake, "late": bool(late),
+                                                                "late_samples": late_samples, "lost_samples": lost})
         except OSError as exc:  # a full disk: stop; what is on disk stays readable (recovery)
             stats["stopped"] = f"recording failed: {exc.strerror or exc}"
             print(f"agent {i}: cannot write {recorder.path.name} ({exc.strerror or exc}); stopping at tick {k}",
@@ -277,8 +296,10 @@ def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Decl
         stats["ticks"] += 1
         if k % every == 0:
             ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
+            stale = [e["sender"] for e in used if e["stale"] and e["sender"] != i]
             declared.tele.put(jsonbytes.dumps({"agent": i, "k": k, "t": t, "p": agent.x[pos].tolist(),
-                                               "u": u.tolist(), "ages": ages, "late_ticks": stats["late_ticks"]}))
+                                               "u": u.tolist(), "ages": ages, "late_ticks": stats["late_ticks"],
+                                               "late": late_samples, "lost": lost, "stale": stale}))
 
 
 def _finish(rundir: Path, args, agent: Agent, receiver: Receiver, recorder, declared: _Declared,

@@ -73,8 +73,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     apply_overrides(scenario, {"duration": args.duration, "tau": args.tau})  # validates them
     outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
+    from agents import rerun_view
+
+    mode = rerun_view.parse_mode(args.rerun)
     result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
                            args.duration, args.sweep_delay, not args.no_figures, progress)
+    if mode.kind != "off" and args.sweep_delay is None:
+        from agents.replay import replay_to_rerun
+
+        replay_to_rerun(outdir, mode, outdir / "run.rrd")
     progress.clear()
     if not args.quiet and args.sweep_delay is None:
         rows = [("converged", result["converged"]), ("settling time [s]", _fmt(result["settling_time"], 3)),
@@ -160,6 +167,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         return 1
     report = {**verify(rundir), "launch": info}
     _write_text(rundir / "report.json", json.dumps(report, indent=2) + "\n")
+    if rerun_view.parse_mode(args.rerun).kind != "off":
+        from agents.replay import finish_live_view
+
+        finish_live_view(rundir, report, info["run_id"])
     if not args.quiet:
         print(_report_table(report))
         print(f"wrote {rundir}")
@@ -207,7 +218,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.rerun is not None:
         mode = rerun_view.parse_mode(args.rerun)
         out = Path(args.output) if args.output else rundir / "replay.rrd"
-        rows = replay_to_rerun(rundir, mode, out)
+        from agents.replay import replay_to_rerun
+
+        rows = replay_to_rerun(rundir, mode, out, reference=args.reference)
         print(f"replayed {len(rows)} entities ({sum(rows.values())} rows) to {out if mode.kind != 'off' else 'nowhere'}")
     if args.verify:
         from agents.verify import verify
@@ -222,41 +235,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(_report_table(report))
         code = 0 if report["verified"] else 1
     return code
-
-
-def replay_to_rerun(rundir: Path, mode, out: Path) -> dict[str, int]:
-    """Every layout-1 MCAP of a run directory (live agent-<i>.mcap or simulated trajectory.mcap)
-    sent to Rerun as columns; returns rows per entity."""
-    from dataclasses import replace as _replace
-
-    from agents import rerun_view
-    from agents.recording import live_agents, read_agent, read_run
-    from agents.scenario import parse
-
-    ids = live_agents(rundir)
-    files = [rundir / f"agent-{i}.mcap" for i in ids] or sorted(rundir.glob("trajectory.mcap"))
-    if not files:
-        raise ScenarioError(f"{rundir}: no agent-*.mcap or trajectory.mcap to replay")
-    records = [read_agent(rundir, i)[0] for i in ids] if ids else [read_run(files[0])]
-    meta = records[0].metadata
-    if not meta:
-        raise ScenarioError(f"{files[0]}: not a zennet MCAP (no zennet.run metadata)")
-    try:
-        scenario = parse(meta["scenario"], origin=str(files[0]), base_dir=rundir)
-    except ScenarioError as exc:
-        raise ScenarioError(f"{files[0]}: its recorded scenario no longer loads ({exc})") from exc
-    merged = records[0]
-    for r in records[1:]:
-        merged = _replace(merged, **{k: {**getattr(merged, k), **getattr(r, k)}
-                                      for k in ("t", "x", "u", "z", "used", "timing", "tick")})
-    rec = rerun_view.open_stream(mode, out, f"{meta.get('run_id', rundir.name)}-replay")
-    if rec is None:
-        return {}
-    rerun_view.log_design(rec, json.loads(meta.get("design") or "{}"))
-    rows = rerun_view.send_record(rec, merged, scenario.agent.positions)
-    rec.flush()
-    rec.disconnect()
-    return rows
 
 
 #: where bench soak and bench peers read memory (Linux only)
@@ -311,6 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep-delay", default=None, metavar="START:STOP:STEP",
                    help="cost J against fixed delays (Fig. 3.22) instead of one run")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument("--rerun", default="off", metavar="MODE",
+                   help="the run's Rerun view, as launch draws it: off (default), save (OUTDIR/run.rrd), spawn, connect=URL")
     la = _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",
                      "runs/<name>-<time>", cmd_launch)
     la.add_argument("--agents", type=int, default=None, help="override graph.n (named topologies, random initial states)")
@@ -330,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--verify", action="store_true", help="re-execute and check the run (report.json)")
     rp.add_argument("--rerun", default=None, metavar="MODE", help="save (RUN/replay.rrd), spawn or connect=URL")
     rp.add_argument("-o", "--output", default=None, help="the .rrd file for --rerun save (default RUN/replay.rrd)")
+    rp.add_argument("--reference", action="store_true",
+                    help="with --rerun: the reference simulator's paths, faint, under the run's")
     rp.set_defaults(func=cmd_replay)
     r = sub.add_parser("router", help="run a Zenoh router for setups across hosts and subnets")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",

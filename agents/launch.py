@@ -116,6 +116,7 @@ class LaunchOptions:
     env: dict = field(default_factory=dict)
     clock_skew: dict = field(default_factory=dict)  # fault injection: {agent: seconds its clock runs ahead}
     stall: dict = field(default_factory=dict)  # fault injection: {agent: "SECONDS:EVERY"}, a slow agent
+    delay_offset: dict = field(default_factory=dict)  # fault injection: {agent: seconds added to its targets}
     restart: bool = False  # restart an agent that dies mid-run (it rejoins; the replay marks the gap)
 
 
@@ -123,10 +124,11 @@ def _start_agent(rundir: Path, i: int, segment: int, seed_port: int, run_id: str
                  opts: LaunchOptions) -> subprocess.Popen:
     from agents.recording import segment_name
 
-    stall = ["--stall", opts.stall[i]] if i in opts.stall else []
+    faults = ["--stall", opts.stall[i]] if i in opts.stall else []
+    faults += ["--delay-offset", repr(float(opts.delay_offset[i]))] if i in opts.delay_offset else []
     return _spawn(["agents.agent", "--rundir", str(rundir), "--id", str(i),
                    "--seed-port", str(seed_port), "--run-id", run_id, "--segment", str(segment),
-                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0))), *stall],
+                   "--clock-skew", repr(float(opts.clock_skew.get(i, 0.0))), *faults],
                   rundir / segment_name(i, segment, "log"), opts.env)
 
 

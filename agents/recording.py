@@ -9,7 +9,7 @@ Layout version 1 (JSON messages described by JSON Schema, readable by Foxglove a
   tick index, time t on the run clock, state x, input u, relative information z, ``used``: for
   each neighbour j the sample used (sender, seq - null for the offline simulator, which
   interpolates - sample_time, age = t - sample_time, target = the scheduled delay), and for live
-  runs ``timing`` (deadline, wake, late).
+  runs ``timing`` (deadline, wake, late, and the agent's late and lost samples so far).
 - ``wire.mcap`` (the recorder's view of a live run): topic ``/wire/agent/<j>/y`` (schema
   ``zennet.WireSample``), every output sample as received, with its payload (the exact bytes sent,
   as text), the sender's stamp (publish time) and the receive time on the recorder's run clock;
@@ -60,7 +60,8 @@ SCHEMAS = {
             "t": {"type": "number"}, "x": _VECTOR, "u": _VECTOR, "z": _VECTOR,
             "used": {"type": "array", "items": _SAMPLE},
             "timing": {"type": "object", "properties": {
-                "deadline": {"type": "number"}, "wake": {"type": "number"}, "late": {"type": "boolean"}}},
+                "deadline": {"type": "number"}, "wake": {"type": "number"}, "late": {"type": "boolean"},
+                "late_samples": {"type": "integer"}, "lost_samples": {"type": "integer"}}},
         },
         "required": ["v", "agent", "tick", "t", "x", "u", "z", "used"],
     },

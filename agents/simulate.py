@@ -41,6 +41,20 @@ def link_delay_models(scenario: Scenario, duration: float) -> dict:
                                         seed=scenario.delay.params.get("seed", scenario.run.seed))
 
 
+def link_delays(scenario: Scenario, design_tau: float | None):
+    """(i, j) -> the delay model of link j -> i (j == i: the agent's own delayed output) as the live
+    agents' delay lines hold it: chapter 5's designed delay, else the scenario's realisation (per link,
+    or shared), the same as the reference simulator's."""
+    duration = scenario.run.duration
+    if design_tau is not None:
+        fixed = delay_models.FixedDelay(design_tau)
+        return lambda i, j: fixed
+    if scenario.delay.per_link:
+        models = link_delay_models(scenario, duration)
+        return lambda i, j: models[(i, j)]
+    return lambda i, j: scenario.delay.model(duration)
+
+
 def delay_input(scenario: Scenario, duration: float, tau: float | None = None) -> DelayInput:
     """The [delay] section as simulator input; ``tau`` overrides it with a fixed delay."""
     if tau is not None:

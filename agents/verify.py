@@ -15,7 +15,12 @@ Checks (all must hold for ``verified``):
    dying process, before that process's "lost" event; ``losses`` counts it as
    ``samples_used_but_in_no_log``;
 5. fidelity: against the reference simulator on the same scenario and delay realisation, the
-   largest position deviation relative to the initial spread, within ``FIDELITY_TOL``;
+   largest position deviation relative to the initial spread, within ``FIDELITY_TOL``; and
+   against the exact model of the loop the agents run (:func:`designer.sampled_data.simulate_ticks`:
+   ZOH at the tick rate, the delay line's reads, an ideal network), the largest state deviation,
+   within round-off (``SAMPLED_DATA_TOL``): judged on runs at "deadline" whose every sample came in
+   time (none late, lost or stale), it catches what 2 % of the spread lets through, such as a delay
+   off by one tick;
 6. complete: every agent logged every tick (a killed agent, a truncated file or an interrupted run
    fail this check, and ``losses`` says exactly what is missing: ticks, the time of the last one,
    samples others used that its own log lost and the wire log still holds, stale reads).
@@ -42,6 +47,8 @@ from zennet import codec
 #: continuous loop. Measured on the thesis ring (200 Hz, tau = 0.14 s, 6 s): 0.0035 of the initial
 #: spread, largest in the first transient. The tolerance leaves a factor of about 6.
 FIDELITY_TOL = 0.02
+#: the live run against its exact sampled-data model: the same arithmetic, so round-off at most
+SAMPLED_DATA_TOL = 1e-9
 ROUND_OFF = 1e-9
 
 
@@ -366,6 +373,25 @@ def _fidelity(run: _Run) -> float | None:
     return dev
 
 
+def _sampled_data(run: _Run) -> float | None:
+    """The largest deviation of the logged states from the exact sampled-data model, relative to
+    max(1, |x|) (:func:`designer.sampled_data.simulate_ticks`)."""
+    from agents.simulate import link_delays
+    from designer.sampled_data import simulate_ticks
+
+    sc = run.scenario
+    delays = link_delays(sc, run.design.design_tau)
+    phases = [sc.run.phase(i, run.n) for i in range(run.n)]
+    model = simulate_ticks(sc.agent.A, sc.agent.B, sc.agent.C, run.design.law(), sc.graph.laplacian, run.x_init,
+                           sc.run.rate_hz, sc.run.duration, lambda i, j, t: delays(i, j)(t),
+                           sc.delay.interpolation, phases)
+    dev = 0.0
+    for i, log in run.logs.items():
+        x = model.x[:len(log["x"]), i]
+        dev = max(dev, float(np.max(np.abs(log["x"] - x) / np.maximum(1.0, np.abs(x)))))
+    return dev
+
+
 def _run_figures(run: _Run) -> dict:
     """The run's own converged, settling time, cost, max |u| and decay rate, on the ticks every
     agent logged."""
@@ -405,6 +431,11 @@ def verify(rundir: Path) -> dict:
     losses = _losses(run, counters, tally, expected)
     complete = not losses
     dev = _fidelity(run)
+    late_samples = sum(link.get("late", 0) for link in links)
+    lost = sum(link.get("lost", 0) for link in links)
+    exact_model = complete and not tally.gaps and run.scenario.run.clock == "deadline" and \
+        late_samples == 0 and lost == 0 and tally.stale == 0
+    model_dev = _sampled_data(run) if exact_model else None
     logs, wire = run.logs, run.wire
     missing = [i for i in range(run.n) if i not in logs]
     u_scale = max([1.0] + [float(np.max(np.abs(log["u"]))) for log in logs.values()])
@@ -415,6 +446,8 @@ def verify(rundir: Path) -> dict:
         "integrity": tally.integrity_bad == 0 and not missing and tally.not_in_wire == 0,
         # a run cut short cannot be held against the full reference: fidelity is judged on complete runs
         "fidelity": (dev is not None and dev <= FIDELITY_TOL) if complete else None,
+        # against the exact model of the loop: judged only where every sample came in time
+        "sampled_data": None if model_dev is None else model_dev <= SAMPLED_DATA_TOL,
         "complete": complete,
     }
     summary = _run_figures(run)
@@ -424,9 +457,10 @@ def verify(rundir: Path) -> dict:
         **{k: summary.get(k) for k in ("converged", "settling_time", "cost", "max_abs_u", "decay_rate")},
         "delay_error_ms": _percentiles(err),
         "late_ticks": sum(cnt.get("late_ticks", 0) for cnt in counters.values()),
-        "lost_samples": sum(link.get("lost", 0) for link in links), "stale_reads": tally.stale,
+        "lost_samples": lost, "stale_reads": tally.stale,
         "early_uses": tally.early, "max_abs_du": tally.du_max, "max_rel_dx": tally.dx_max,
-        "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL, "missing_agents": missing,
+        "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
+        "sampled_data_deviation": model_dev, "sampled_data_tolerance": SAMPLED_DATA_TOL, "missing_agents": missing,
         "losses": losses, "gaps": tally.gaps,
         "beyond_margin": {"ticks": len(tally.beyond_t), "first_t": min(tally.beyond_t, default=None),
                           "last_t": max(tally.beyond_t, default=None), "max_target": tally.beyond_max},
@@ -443,6 +477,6 @@ def verify(rundir: Path) -> dict:
         # link j -> i is the measured one plus at most bound_i + bound_j
         "clock": {str(i): {"offset_ms": 1e3 * cnt["clock_offset_s"], "bound_ms": 1e3 * cnt["clock_error_bound_s"]}
                   for i, cnt in counters.items() if cnt.get("clock_offset_s") is not None},
-        "late_samples": sum(link.get("late", 0) for link in links),
+        "late_samples": late_samples,
         "degree": [len(graphs.neighbours(run.scenario.graph.laplacian, i)) for i in range(run.n)],
     }

@@ -11,12 +11,12 @@ import pytest
 
 from agents.cli import main
 from agents.recording import read_run
-from tests.agents.test_launch import CONFIG, ROOT, _launch_process, _wait_until_ticking, ring_design  # noqa: F401
+from tests.agents.test_launch import CONFIG, ROOT, _launch_process, _wait_until_ticking
 from tests.conftest import report_line
 from tests.processes import pids_with_args, wait_for
 
 
-def test_killed_launcher_the_agents_stop_within_two_seconds_and_keep_their_files(tmp_path, ring_design):  # noqa: F811
+def test_killed_launcher_the_agents_stop_within_two_seconds_and_keep_their_files(tmp_path, ring_design):
     run = tmp_path / "run"
     proc = _launch_process(run, ring_design, "--duration", "60")
     _wait_until_ticking(run, 2.0)
@@ -69,7 +69,7 @@ def _run_with_killed(tmp_path: Path, design: Path, module: str) -> tuple[Path, d
     return run, json.loads((run / "report.json").read_text())
 
 
-def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design):  # noqa: F811
+def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design):
     run, report = _run_with_killed(tmp_path, ring_design, "agents.recorder")
     assert report["checks"]["complete"] and report["checks"]["control_law"] and report["checks"]["fidelity"]
     assert report["launch"]["recorder_exit_code"] == -signal.SIGKILL
@@ -80,7 +80,7 @@ def test_killed_recorder_leaves_the_agents_files_complete(tmp_path, ring_design)
         assert len(read_run(run / f"agent-{i}.mcap").t[i]) == 6 * 200 + 1
 
 
-def test_killed_viewer_costs_the_live_view_only(tmp_path, ring_design):  # noqa: F811
+def test_killed_viewer_costs_the_live_view_only(tmp_path, ring_design):
     run, report = _run_with_killed(tmp_path, ring_design, "agents.viewer")
     assert report["verified"], report["checks"]  # the wire log and every check are untouched
     assert report["wire"]["used_but_not_on_wire"] == 0 and not report["wire"]["recovered"]
@@ -104,11 +104,13 @@ def _live(tmp_path: Path, design: Path, text: str | None = None, duration: float
     return {**verify(run), "launch": info, "rundir": run}
 
 
-IN_FLIGHT_AT_END = 5  # samples per link (25 ms at 200 Hz) a receiver may stop before receiving
+#: samples per link a receiver may stop before receiving: 100 ms at 200 Hz. Seen on a loaded 2-core
+#: machine: 5 (15 of 10 010 over the run), then 7 on one link while other work ran beside the test
+IN_FLIGHT_AT_END = 20
 
 
 @pytest.mark.parametrize("loss", [0.01, 0.05, 0.20])
-def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, loss):  # noqa: F811
+def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, loss):
     text = CONFIG.read_text().replace("per_link = false", f"per_link = false\nloss = {loss}")
     report = _live(tmp_path, ring_design, text)
     run = report["rundir"]
@@ -120,7 +122,8 @@ def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, los
             lost += link["lost"]
             # every sample the neighbour published reached this receiver, kept or lost, except the
             # last few still in flight when the receiver stopped (15 of 10 010 missed on a loaded run)
-            assert link["received"] + link["lost"] >= counters[int(j)]["ticks"] - IN_FLIGHT_AT_END, (i, j)
+            short = counters[int(j)]["ticks"] - link["received"] - link["lost"]
+            assert short <= IN_FLIGHT_AT_END, f"link {j} -> {i}: {short} samples never arrived (at most {IN_FLIGHT_AT_END})"
     n = received + lost
     assert report["lost_samples"] == lost  # every arrival was either kept or lost, and the report says so
     sigma = (loss * (1 - loss) / n) ** 0.5
@@ -134,7 +137,7 @@ def test_seeded_message_loss_is_counted_and_held_over(tmp_path, ring_design, los
                 f"delay error p99/max {report['delay_error_ms']['p99']:.1f}/{report['delay_error_ms']['max']:.1f} ms")
 
 
-def test_a_neighbour_whose_clock_runs_50_ms_fast_is_corrected_by_the_offset_estimate(tmp_path, ring_design):  # noqa: F811
+def test_a_neighbour_whose_clock_runs_50_ms_fast_is_corrected_by_the_offset_estimate(tmp_path, ring_design):
     report = _live(tmp_path, ring_design, clock_skew={2: 0.05})
     run = report["rundir"]
     agent2 = json.loads((run / "agent-2.json").read_text())
@@ -146,7 +149,7 @@ def test_a_neighbour_whose_clock_runs_50_ms_fast_is_corrected_by_the_offset_esti
                 f"(bound {1e3 * agent2['clock_error_bound_s']:.3f} ms), delay error max {report['delay_error_ms']['max']:.1e} ms")
 
 
-def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):  # noqa: F811
+def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):
     """tau rises from 0.14 s to 0.30 s (above the exact margin 0.204 s) for half a second, at
     |dtau/dt| = 0.5: the report counts the ticks that ran beyond the margin; the run recovers."""
     burst = tmp_path / "cfg"
@@ -182,7 +185,7 @@ def test_a_delay_burst_beyond_the_margin_is_reported(tmp_path, ring_design):  # 
                 f"converged {report['converged']}")
 
 
-def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(tmp_path, ring_design):  # noqa: F811
+def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(tmp_path, ring_design):
     run = tmp_path / "run"
     # 14 s: the restarted process takes its start-up again (imports, clock, t0: 5-6 s measured on a
     # loaded 2-core machine) before it rejoins, and the neighbours must use it for a while after
@@ -216,7 +219,7 @@ def test_a_killed_agent_restarted_mid_run_rejoins_and_the_replay_marks_the_gap(t
                 f"({gap['ticks_missing']} ticks), rejoined; converged {report['converged']}")
 
 
-def test_a_full_disk_stops_recording_with_a_clear_error_and_keeps_the_files_readable(tmp_path, ring_design):  # noqa: F811
+def test_a_full_disk_stops_recording_with_a_clear_error_and_keeps_the_files_readable(tmp_path, ring_design):
     import subprocess
 
     if os.geteuid() != 0:
@@ -247,3 +250,15 @@ def test_a_full_disk_stops_recording_with_a_clear_error_and_keeps_the_files_read
                     f"{ticks} ticks")
     finally:
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_a_delay_off_by_one_tick_passes_fidelity_and_is_caught_by_the_sampled_data_model(tmp_path, ring_design):
+    """Every agent's delay lines hold tau + T: a systematic error of one tick. The 2 % fidelity
+    against the continuous reference lets it through; the exact sampled-data model does not."""
+    report = _live(tmp_path, ring_design, delay_offset={i: 1 / 200 for i in range(5)})
+    assert report["checks"]["fidelity"] is True, report["fidelity_deviation"]  # what 2 % lets through
+    assert report["late_samples"] == 0 and report["lost_samples"] == 0  # judged: every sample in time
+    assert report["checks"]["sampled_data"] is False and report["sampled_data_deviation"] > 1e-6
+    assert not report["verified"]
+    report_line(f"delay off by one tick: fidelity {report['fidelity_deviation']:.4f} (tolerance 0.02), "
+                f"sampled-data deviation {report['sampled_data_deviation']:.2e} (tolerance 1e-9)")

@@ -13,25 +13,6 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "ch3_ring5.toml"
 
 
-@pytest.fixture(scope="module")
-def ring_design(tmp_path_factory):
-    out = tmp_path_factory.mktemp("design") / "design.json"
-    text = CONFIG.read_text().replace('methods = ["implicit", "discretized", "descriptor", "exact"]',
-                                      'methods = ["exact"]')
-    cfg = out.parent / "ring.toml"
-    cfg.write_text(text)
-    assert main(["design", str(cfg), "-o", str(out), "-q"]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
-def ring_run(tmp_path_factory, ring_design):
-    """One live run of the thesis ring (7 s), shared by the tests that read it."""
-    run = tmp_path_factory.mktemp("live") / "run"
-    code = main(["launch", str(CONFIG), "-o", str(run), "--design", str(ring_design), "--duration", "7", "-q"])
-    return run, code
-
-
 def test_thesis_ring_converges_and_verifies(ring_run):
     run, code = ring_run
     report = json.loads((run / "report.json").read_text())
@@ -41,6 +22,8 @@ def test_thesis_ring_converges_and_verifies(ring_run):
     assert code == 0 and report["verified"], report["checks"]
     assert report["converged"]
     assert report["max_abs_du"] == 0.0 and report["max_rel_dx"] <= 1e-12  # re-execution is exact
+    # every sample came in time, so the run is its exact sampled-data model, to the last bit
+    assert report["checks"]["sampled_data"] is True and report["sampled_data_deviation"] <= 1e-12
     assert report["early_uses"] == 0 and report["lost_samples"] == 0
     for i in range(5):
         rec = read_run(run / f"agent-{i}.mcap")
@@ -77,8 +60,10 @@ def test_wire_log_holds_every_sample_as_sent(ring_run):
                 f"{report['wire']['latency_ms']['p99']:.2f} ms")
 
 
-@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # run.rrd, as the viewer writes it (footer=False)
 def test_replays_of_live_and_simulated_runs_have_one_rerun_layout(ring_run, ring_design, tmp_path):
+    import subprocess
+    import sys
+
     from agents import rerun_view as rv
 
     run, _ = ring_run
@@ -86,15 +71,21 @@ def test_replays_of_live_and_simulated_runs_have_one_rerun_layout(ring_run, ring
     assert main(["simulate", str(CONFIG), "-o", str(sim), "--design", str(ring_design), "--duration", "7", "-q",
                  "--no-figures"]) == 0
     assert main(["replay", str(sim), "--rerun", "save"]) == 0
-    assert main(["replay", str(run), "--rerun", "save"]) == 0
+    assert main(["replay", str(run), "--rerun", "save", "--reference"]) == 0
     live, simulated = rv.entity_rows(run / "replay.rrd"), rv.entity_rows(sim / "replay.rrd")
-    assert live == simulated
-    assert len(live) == 5 + 5 * 2 + 10 and set(live.values()) == {7 * 50 + 1}  # 50 Hz over 7 s
-    # the recorder's live view: the same entities (plus events), decimated the same way
+    per_agent = {e for e in live if e.split("/")[-1].isdigit() or "/delay_age/" in e and "lines" not in e}
+    assert set(live) - {"/events"} == set(simulated) - {"/events"}
+    assert {live[e] for e in live if e.startswith(("/world/agent/", "/plots/input/"))} == {7 * 50 + 1}  # 50 Hz
+    assert len([e for e in per_agent if e.startswith("/plots/delay_age/")]) == 10  # one per directed link
+    # the live view (the viewer process's run.rrd): the same entities, decimated the same way
     streamed = rv.entity_rows(run / "run.rrd")
-    assert set(streamed) == set(live)
-    assert all(abs(streamed[e] - live[e]) <= 2 for e in live), streamed  # telemetry sent at the same 50 Hz
-    assert rv.static_entities(run / "run.rrd") == {"/design"}
+    assert set(streamed) - {"/events"} == set(live) - {"/events"}
+    assert all(abs(streamed[e] - live[e]) <= 2 for e in live if e.startswith(("/world/agent", "/plots/input"))), streamed
+    assert {"/design", "/world/path/0"} <= rv.static_entities(run / "run.rrd")
+    assert "/world/reference/0" in rv.static_entities(run / "replay.rrd")  # --reference: the reference's paths
+    done = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(run / "run.rrd")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]  # the footer was written once the viewer ended
 
 
 def test_excess_delay_does_not_converge_and_the_report_says_so(tmp_path, ring_design):

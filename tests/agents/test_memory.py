@@ -1,6 +1,7 @@
 """agents.memory: a process's own RSS and live C heap, and returning freed heap to the OS."""
 
 import ctypes
+import os
 import time
 
 import numpy as np
@@ -113,7 +114,8 @@ print(json.dumps(out))
 """
 
 
-@pytest.mark.skipif(memory.jemalloc_path() is None, reason="libjemalloc2 is not installed (apt-get install libjemalloc2)")
+@pytest.mark.skipif(memory.jemalloc_path() is None and os.environ.get("ZENNET_REQUIRE_JEMALLOC") != "1",
+                    reason="libjemalloc2 is not installed (apt-get install libjemalloc2); CI requires it")
 def test_processes_started_with_the_allocator_environment_run_on_jemalloc_and_return_freed_pages():
     import json
     import os
