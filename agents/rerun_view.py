@@ -48,6 +48,9 @@ BAND, SETTLED = "plots/convergence/band", "plots/convergence/settled"
 BURST = 0.1
 #: the trails and the whole paths are drawn from positions this often (Hz): light enough for a soak
 PATH_HZ = 10.0
+#: the whole path keeps at most this many points per agent (every other one is dropped when full),
+#: so that a long live run's viewer does not grow with it
+PATH_POINTS = 2000
 
 
 class RerunModeError(ScenarioError):
@@ -317,7 +320,9 @@ class ViewStream:
         self._latest: dict[int, tuple[float, np.ndarray, float]] = {}  # agent -> (t, position, log10 distance)
         self._edge_t = -math.inf
         self._late: dict[int, list[float]] = {}  # agent -> times of its recent late ticks
-        self._path: dict[int, list[tuple[float, np.ndarray]]] = {}  # agent -> positions at PATH_HZ
+        self._recent: dict[int, list[tuple[float, float, float]]] = {}  # agent -> (t, x, y) of its trail
+        self._path: dict[int, list[tuple[float, float, float]]] = {}  # agent -> (t, x, y) of its whole path
+        self._path_step: dict[int, float] = {}
         self._ticks_late: dict[int, int] = {}
         self._flags: set[tuple] = set()  # (kind, agent, neighbour) currently raised
         self.settled_at: float | None = None
@@ -356,14 +361,23 @@ class ViewStream:
         self.flush_if_due()
 
     def _trail(self, agent: int, t: float, xy: np.ndarray) -> None:
-        """The agent's last TRAIL_SECONDS as one line strip, redrawn at PATH_HZ."""
-        path = self._path.setdefault(agent, [])
-        if path and t < path[-1][0] + 1.0 / PATH_HZ - 1e-9:
+        """The agent's last TRAIL_SECONDS as one line strip, redrawn at PATH_HZ; and its whole path,
+        at most PATH_POINTS points (halved in resolution whenever it fills)."""
+        trail = self._recent.setdefault(agent, [])
+        if trail and t < trail[-1][0] + 1.0 / PATH_HZ - 1e-9:
             return
-        path.append((t, xy))
-        recent = [p for s, p in path if s >= t - TRAIL_SECONDS - 1e-9]
-        if len(recent) >= 2:
-            self._row(trail_entity(agent), t, np.array([recent]))
+        trail.append((t, float(xy[0]), float(xy[1])))
+        while trail[0][0] < t - TRAIL_SECONDS - 1e-9:
+            trail.pop(0)
+        if len(trail) >= 2:
+            self._row(trail_entity(agent), t, np.array([[p[1:] for p in trail]]))
+        path = self._path.setdefault(agent, [])
+        step = self._path_step.get(agent, 1.0 / PATH_HZ)
+        if not path or t >= path[-1][0] + step - 1e-9:
+            path.append(trail[-1])
+            if len(path) > PATH_POINTS:
+                path[:] = path[::2]
+                self._path_step[agent] = 2 * step
 
     def _network(self, t: float) -> None:
         """Edges, centroid and settling, once per grid time at which every agent has a position."""
@@ -444,7 +458,7 @@ class ViewStream:
         for agent, path in sorted(self._path.items()):
             if len(path) >= 2:
                 color = self.layout.colors[agent]
-                self.rec.log(path_entity(agent), rr.LineStrips2D([np.array([p for _, p in path])], colors=[(*color, 70)],
+                self.rec.log(path_entity(agent), rr.LineStrips2D([np.array([p[1:] for p in path])], colors=[(*color, 70)],
                                                                  radii=[0.0015 * _width(self.layout)]), static=True)
 
 

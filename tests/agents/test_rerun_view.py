@@ -160,3 +160,17 @@ def test_the_viewer_returns_freed_pages_unless_the_user_says_otherwise(monkeypat
     assert rv.sdk_env() == {"MIMALLOC_PURGE_DELAY": "0"}
     monkeypatch.setenv("MIMALLOC_PURGE_DELAY", "250")
     assert rv.sdk_env() == {"MIMALLOC_PURGE_DELAY": "250"}
+
+
+def test_a_long_live_view_keeps_bounded_paths(tmp_path):
+    layout = _layout(1)
+    rec, _ = rv.open_stream(rv.RerunMode("off"), tmp_path / "x.rrd", "x")  # off: nothing is written
+    assert rec is None
+    view = rv.ViewStream(type("Rec", (), {"send_columns": lambda *a, **k: None, "log": lambda *a, **k: None,
+                                          "set_time": lambda *a, **k: None})(), layout, period=3600.0)
+    for k in range(10 * 1800):  # half an hour of telemetry, one row per path step
+        view.add(0, 0.1 * k, [np.cos(k / 100), np.sin(k / 100)], [0.0], {})
+        if k % 2000 == 0:
+            view.flush()
+    assert 0.5 * rv.PATH_POINTS <= len(view._path[0]) <= rv.PATH_POINTS + 1
+    assert len(view._recent[0]) <= rv.TRAIL_SECONDS * rv.PATH_HZ + 2
