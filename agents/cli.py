@@ -69,7 +69,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     from agents import simulate
 
-    scenario = load(args.config)
+    scenario = apply_overrides(load(args.config), {"loss": args.loss, "jitter": jitter_override(args.jitter)})
     apply_overrides(scenario, {"duration": args.duration, "tau": args.tau})  # validates them
     outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
     progress = Progress(quiet=args.quiet)
@@ -98,6 +98,49 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from agents import rerun_view, sweep
+
+    axes = [(a, getattr(args, a)) for a in sweep.AXES if getattr(args, a) is not None]
+    if len(axes) > 1:
+        raise ScenarioError("sweep: one axis per sweep; give one of --tau, --loss, --jitter")
+    if not axes and not args.find_margin:
+        raise ScenarioError("sweep: say what to sweep: --tau A:B:STEP, --loss A:B:STEP, --jitter A:B:STEP or --find-margin")
+    if not 0 < args.tol < 1:
+        raise ScenarioError(f"--tol: the bisection tolerance in seconds, in (0, 1), got {args.tol:g}")
+    if args.jobs < 1 or args.jobs > 8:
+        raise ScenarioError(f"--jobs: 1 to 8 points at once, got {args.jobs}")
+    if args.jitter_kind not in ("uniform", "sinusoid"):
+        raise ScenarioError(f"--jitter-kind: uniform or sinusoid, got {args.jitter_kind!r}")
+    rerun_view.parse_mode(args.rerun)
+    axis, text = axes[0] if axes else (None, None)
+    spec = sweep.SweepSpec(Path(args.config), Path(args.output), axis,
+                           sweep.parse_range(f"--{axis}", text) if axis else (), args.duration, args.rate,
+                           args.agents, args.rerun, args.jobs, args.find_margin, args.tol, args.jitter_kind)
+    load(args.config)  # a bad scenario: one line, before anything runs
+    progress = Progress(quiet=args.quiet)
+    doc = sweep.sweep(spec, progress)
+    progress.clear()
+    if not args.quiet:
+        print(sweep_table(doc))
+        print(f"wrote {spec.sweep_dir / 'sweep.json'} and {spec.sweep_dir / 'sweep.png'}")
+    return 130 if doc.get("interrupted") else (0 if all(r["verified"] for r in doc["points"]) else 1)
+
+
+def sweep_table(doc: dict) -> str:
+    """The sweep's points and margins, as printed."""
+    lines = [f"  {'value':>10}  {'converges':>9}  {'rate [1/s]':>10}  {'ref rate':>9}  {'cost':>10}  {'late':>5}  verified"]
+    for r in sorted(doc["points"], key=lambda r: (r["axis"], r["value"])):
+        lines.append(f"  {r['axis']}={r['value']:<8.5g}  {str(r['converged']):>9}  {_fmt(r['decay_rate']):>10}  "
+                     f"{_fmt(r['reference']['decay_rate']):>9}  {_fmt(r['cost'], 1):>10}  {r['late_ticks']:>5}  "
+                     f"{r['verified']}")
+    rows = [("live margin [s]", _fmt(doc.get("live_margin"))), ("sampled-data margin [s]", _fmt(doc.get("sampled_data_margin"))),
+            ("exact margin (continuous) [s]", _fmt(doc.get("exact_margin")))]
+    rows += [(f"certified bound {k} [s]", _fmt(v)) for k, v in (doc.get("delay_bounds") or {}).items()]
+    rows.append(("wall time [s]", _fmt(doc.get("wall_s"), 0)))
+    return "\n".join(lines) + "\n" + _table_text(rows)
+
+
 def cmd_router(args: argparse.Namespace) -> int:
     """A Zenoh router from the eclipse-zenoh wheel (mode "router"), until SIGTERM or Ctrl-C."""
     import time
@@ -115,6 +158,17 @@ def cmd_router(args: argparse.Namespace) -> int:
         except SystemExit:
             print("zennet router: stopped", flush=True)
     return 0
+
+
+def jitter_override(text: str | None) -> dict | None:
+    """``--jitter A[:KIND]`` as the override apply_overrides takes."""
+    if text is None:
+        return None
+    amp, _, kind = text.partition(":")
+    try:
+        return {"amplitude": float(amp), "kind": kind or "uniform"}
+    except ValueError as exc:
+        raise ScenarioError(f"--jitter: give the amplitude in seconds, e.g. 0.03 or 0.03:sinusoid, got {text!r}") from exc
 
 
 def _agent_list(text: str | None, n: int) -> tuple[int, ...] | None:
@@ -138,7 +192,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from agents.verify import verify
 
     overrides = {k: v for k, v in (("duration", args.duration), ("tau", args.tau), ("agents", args.agents),
-                                   ("rate_hz", args.rate), ("connect", args.network)) if v is not None}
+                                   ("rate_hz", args.rate), ("connect", args.network), ("loss", args.loss),
+                                   ("jitter", jitter_override(args.jitter))) if v is not None}
     scenario = apply_overrides(load(args.config), overrides)
     rerun_view.parse_mode(args.rerun)  # a bad mode: one line, before anything starts
     only = _agent_list(args.only_agents, scenario.graph.n)
@@ -185,7 +240,8 @@ def _report_table(report: dict) -> str:
             ("cost J", _fmt(report["cost"], 2)),
             ("delay error p50/p99/max [ms]", f"{d['p50']:.3f} / {d['p99']:.3f} / {d['max']:.3f}"),
             ("late ticks", report["late_ticks"]), ("lost samples", report["lost_samples"]),
-            ("fidelity (max deviation / spread)", _fmt(report["fidelity_deviation"]))]
+            ("fidelity (max deviation / spread)", _fmt(report["fidelity_deviation"])),
+            ("continuous loop deviation / spread", _fmt(report.get("continuous_deviation")))]
     for i, loss in report["losses"].items():
         rows.append((f"agent {i} incomplete", f"{loss['ticks_logged']}/{loss['ticks_expected']} ticks, file "
                                               f"{loss['file']}"))
@@ -270,6 +326,9 @@ def _run_parser(sub, name: str, help_text: str, default_dir: str, func) -> argpa
     p.add_argument("--design", default=None, help="use this design.json instead of designing")
     p.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
     p.add_argument("--tau", type=float, default=None, help="override [delay] with a fixed delay (s)")
+    p.add_argument("--loss", type=float, default=None, metavar="P", help="override [delay] loss (a probability)")
+    p.add_argument("--jitter", default=None, metavar="A[:KIND]",
+                   help="a delay of the scenario's mean varying by +-A s: uniform (default) or sinusoid")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=func)
     return p
@@ -313,6 +372,22 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--reference", action="store_true",
                     help="with --rerun: the reference simulator's paths, faint, under the run's")
     rp.set_defaults(func=cmd_replay)
+    sw = sub.add_parser("sweep", help="live runs along one axis (delay, loss, jitter), or the live margin, beside the theory")
+    sw.add_argument("config", help="scenario file (TOML)")
+    sw.add_argument("-o", "--output", required=True, metavar="SWEEPDIR", help="the sweep's directory (resumable)")
+    sw.add_argument("--tau", default=None, metavar="A:B:STEP", help="fixed delays (s)")
+    sw.add_argument("--loss", default=None, metavar="A:B:STEP", help="sample loss probabilities, at the scenario's delay")
+    sw.add_argument("--jitter", default=None, metavar="A:B:STEP", help="delay jitter amplitudes (s) around its mean")
+    sw.add_argument("--jitter-kind", default="uniform", help="uniform (default) or sinusoid")
+    sw.add_argument("--find-margin", action="store_true", help="bisect on live runs for the delay where convergence stops")
+    sw.add_argument("--tol", type=float, default=0.002, help="the bisection's tolerance (s, default 0.002)")
+    sw.add_argument("--duration", type=float, default=None, help="each run's length (s; --find-margin: 30 by default)")
+    sw.add_argument("--rate", type=float, default=None, metavar="HZ", help="override run.rate_hz")
+    sw.add_argument("--agents", type=int, default=None, help="override graph.n (named topologies)")
+    sw.add_argument("--rerun", default="off", metavar="MODE", help="each run's view (default off)")
+    sw.add_argument("--jobs", type=int, default=1, help="points run at once (default 1; each loads the CPU)")
+    sw.add_argument("-q", "--quiet", action="store_true")
+    sw.set_defaults(func=cmd_sweep)
     r = sub.add_parser("router", help="run a Zenoh router for setups across hosts and subnets")
     r.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:7447); repeatable")

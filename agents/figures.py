@@ -86,3 +86,42 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def live_sweep_plot(doc: dict, curves: dict | None, path: Path) -> Path:
+    """``zennet sweep``: the decay rate of the live runs and of the reference simulator against the
+    axis, with (on a delay axis) the exact decay rate of the continuous loop and of the sampled-data
+    loop the agents run, and vertical lines at the margins and the certified bounds."""
+    rows = doc["points"]
+    axis = rows[0]["axis"] if rows else (doc["axis"] or "tau")
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if curves is not None and axis == "tau":
+        ax.plot(curves["tau"], curves["continuous"], "-", color="0.35", lw=1.2, label="continuous loop (exact)")
+        ax.plot(curves["tau"], curves["sampled"], "-", color="tab:orange", lw=1.2, drawstyle="steps-mid",
+                label=f"sampled-data loop at {doc['rate_hz']:g} Hz (exact)")
+    pts = [r for r in rows if r["axis"] == axis]
+    ref = [(r["value"], r["reference"]["decay_rate"]) for r in pts if r["reference"]["decay_rate"] is not None]
+    live = [(r["value"], r["decay_rate"]) for r in pts if r["decay_rate"] is not None]
+    if ref:
+        ax.plot(*zip(*ref), "o", mfc="none", color="0.2", ms=7, label="reference simulator")
+    if live:
+        ax.plot(*zip(*live), "o", color="tab:blue", ms=4, label="live runs (Zenoh, verified)" if all(
+            r["verified"] for r in pts) else "live runs")
+    ax.axhline(0.0, color="k", lw=0.6)
+    if axis == "tau":
+        _margin_lines(ax, doc)
+    ax.set(xlabel={"tau": "fixed delay tau [s]", "loss": "sample loss probability",
+                   "jitter": "delay jitter amplitude [s]"}[axis],
+           ylabel="decay rate [1/s] (> 0: converges)", title=f"{doc['scenario']}: live delay sweep")
+    ax.legend(fontsize="x-small", loc="best")
+    return _save(fig, path)
+
+
+def _margin_lines(ax, doc: dict) -> None:
+    lines = [("exact margin (continuous)", doc.get("exact_margin"), "tab:red", "--"),
+             ("sampled-data margin", doc.get("sampled_data_margin"), "tab:orange", "--"),
+             ("live margin", doc.get("live_margin"), "tab:green", "-")]
+    lines += [(f"bound {k}", v, "0.6", ":") for k, v in (doc.get("delay_bounds") or {}).items()]
+    for label, x, color, style in lines:
+        if isinstance(x, (int, float)) and np.isfinite(x) and x > 0:
+            ax.axvline(x, color=color, ls=style, lw=1.0, label=f"{label} {x:.4g} s")

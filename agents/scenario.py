@@ -472,6 +472,45 @@ def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
             raise ScenarioError("--tau: must be >= 0 s")
         scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed",
                                                    params={"tau": float(overrides["tau"])}, per_link=False))
+    return _delay_overrides(scenario, overrides)
+
+
+#: --jitter A[:KIND]: the delay's kinds around the scenario's mean delay, and their other parameters
+JITTER_KINDS = {"uniform": {"hold": 0.05}, "sinusoid": {"omega": 1.0}}
+
+
+def _mean_delay(delay: DelaySection) -> float:
+    """The mean of a fixed, sinusoid or uniform delay (the centre of a jitter sweep)."""
+    p = delay.params
+    if delay.kind == "uniform":
+        return 0.5 * (p["low"] + p["high"])
+    if delay.kind == "trace":
+        raise ScenarioError("--jitter: a delay trace has no mean to jitter around; use a fixed delay")
+    return float(p.get("tau", p.get("mean", 0.0)))
+
+
+def _delay_overrides(scenario: Scenario, overrides: dict) -> Scenario:
+    """``loss`` (a probability) and ``jitter`` ({"amplitude": a, "kind": uniform | sinusoid}): a
+    delay of the scenario's mean, varying by +-a."""
+    from dataclasses import replace
+
+    if overrides.get("loss") is not None:
+        loss = float(overrides["loss"])
+        if not 0 <= loss < 1:
+            raise ScenarioError(f"--loss: a probability in [0, 1), got {loss:g}")
+        scenario = replace(scenario, delay=replace(scenario.delay, loss=loss))
+    jitter = overrides.get("jitter")
+    if jitter is not None:
+        kind, amp = jitter.get("kind", "uniform"), float(jitter["amplitude"])
+        if kind not in JITTER_KINDS:
+            raise ScenarioError(f"--jitter: kind {kind!r}; use {' or '.join(JITTER_KINDS)}")
+        mean = _mean_delay(scenario.delay)
+        if not 0 <= amp <= mean:
+            raise ScenarioError(f"--jitter: the amplitude must be in [0, {mean:g}] s (the mean delay), got {amp:g}")
+        params = ({"low": mean - amp, "high": mean + amp, "seed": scenario.run.seed, **JITTER_KINDS[kind]}
+                  if kind == "uniform" else {"mean": mean, "amplitude": amp, **JITTER_KINDS[kind]})
+        scenario = replace(scenario, delay=replace(scenario.delay, kind=kind, params=params))
+        scenario.delay.model(horizon=1.0)  # validates the parameters with the delay model's own message
     return scenario
 
 

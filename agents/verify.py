@@ -14,13 +14,15 @@ Checks (all must hold for ``verified``):
    (SIGKILL between its sends; seen in CI). Such a sample is after every record of its sender's
    dying process, before that process's "lost" event; ``losses`` counts it as
    ``samples_used_but_in_no_log``;
-5. fidelity: against the reference simulator on the same scenario and delay realisation, the
-   largest position deviation relative to the initial spread, within ``FIDELITY_TOL``; and
-   against the exact model of the loop the agents run (:func:`designer.sampled_data.simulate_ticks`:
-   ZOH at the tick rate, the delay line's reads, an ideal network), the largest state deviation,
-   within round-off (``SAMPLED_DATA_TOL``): judged on runs at "deadline" whose every sample came in
-   time (none late, lost or stale), it catches what 2 % of the spread lets through, such as a delay
-   off by one tick;
+5. fidelity: against the exact model of the loop the agents run (the reference for a live run,
+   :func:`designer.sampled_data.simulate_ticks`: ZOH at the tick rate, the delay line's reads, the
+   same delay realisation, an ideal network), the largest position deviation relative to the
+   initial spread, within ``FIDELITY_TOL``: what late, lost or stale samples and a wall clock under
+   load did to the trajectory. ``sampled_data`` is the same comparison to round-off
+   (``SAMPLED_DATA_TOL``), judged on runs at "deadline" whose every sample came in time: it catches
+   what 2 % lets through, such as a delay off by one tick. The deviation from the continuous loop
+   (the reference simulator, ``zennet simulate``) is reported as ``continuous_deviation``: what
+   sampling costs the design, largest near the sampled-data margin, not a check of the run;
 6. complete: every agent logged every tick (a killed agent, a truncated file or an interrupted run
    fail this check, and ``losses`` says exactly what is missing: ticks, the time of the last one,
    samples others used that its own log lost and the wire log still holds, stale reads).
@@ -43,9 +45,10 @@ from designer import graphs, metrics
 from designer.discretize import ZohPlant
 from zennet import codec
 
-#: Live runs are sampled-data (ZOH at rate_hz) with real jitter; the offline reference integrates the
-#: continuous loop. Measured on the thesis ring (200 Hz, tau = 0.14 s, 6 s): 0.0035 of the initial
-#: spread, largest in the first transient. The tolerance leaves a factor of about 6.
+#: 2 % of the initial spread: room for what the network did (late, lost and stale samples) and for a
+#: wall clock under load, against the exact model of the loop (a run with every sample in time is
+#: that model, to the bit). For scale: the thesis ring at 200 Hz differs from its continuous loop by
+#: 0.0035 of the spread, and a delay off by one tick moves the run by 0.0087 of it from that loop.
 FIDELITY_TOL = 0.02
 #: the live run against its exact sampled-data model: the same arithmetic, so round-off at most
 SAMPLED_DATA_TOL = 1e-9
@@ -355,9 +358,9 @@ def _losses(run: _Run, counters: dict, tally: _Tally, expected: int) -> dict:
     return losses
 
 
-def _fidelity(run: _Run) -> float | None:
-    """5. fidelity: the largest position deviation from the reference simulator (same scenario,
-    same delay schedule), relative to the initial spread."""
+def _continuous_deviation(run: _Run) -> float | None:
+    """The largest position deviation from the reference simulator, the continuous loop (same
+    scenario, same delay schedule), relative to the initial spread: what sampling costs the design."""
     from agents import simulate as sim
 
     logs = run.logs
@@ -373,9 +376,10 @@ def _fidelity(run: _Run) -> float | None:
     return dev
 
 
-def _sampled_data(run: _Run) -> float | None:
-    """The largest deviation of the logged states from the exact sampled-data model, relative to
-    max(1, |x|) (:func:`designer.sampled_data.simulate_ticks`)."""
+def _model_deviations(run: _Run) -> tuple[float, float]:
+    """Against the exact model of the loop the agents run (:func:`designer.sampled_data.simulate_ticks`,
+    an ideal network): (the largest position deviation relative to the initial spread, the largest
+    state deviation relative to max(1, |x|)), tick for tick on a complete run."""
     from agents.simulate import link_delays
     from designer.sampled_data import simulate_ticks
 
@@ -385,11 +389,14 @@ def _sampled_data(run: _Run) -> float | None:
     model = simulate_ticks(sc.agent.A, sc.agent.B, sc.agent.C, run.design.law(), sc.graph.laplacian, run.x_init,
                            sc.run.rate_hz, sc.run.duration, lambda i, j, t: delays(i, j)(t),
                            sc.delay.interpolation, phases)
-    dev = 0.0
+    pos = list(sc.agent.positions)
+    spread = float(np.max(np.abs(model.x[0][:, pos])))
+    dev_pos = dev_x = 0.0
     for i, log in run.logs.items():
         x = model.x[:len(log["x"]), i]
-        dev = max(dev, float(np.max(np.abs(log["x"] - x) / np.maximum(1.0, np.abs(x)))))
-    return dev
+        dev_pos = max(dev_pos, float(np.max(np.abs(log["x"][:, pos] - x[:, pos]))) / spread)
+        dev_x = max(dev_x, float(np.max(np.abs(log["x"] - x) / np.maximum(1.0, np.abs(x)))))
+    return dev_pos, dev_x
 
 
 def _run_figures(run: _Run) -> dict:
@@ -430,12 +437,11 @@ def verify(rundir: Path) -> dict:
     expected = int(round(run.scenario.run.duration * run.scenario.run.rate_hz)) + 1
     losses = _losses(run, counters, tally, expected)
     complete = not losses
-    dev = _fidelity(run)
+    summary = _run_figures(run)
     late_samples = sum(link.get("late", 0) for link in links)
     lost = sum(link.get("lost", 0) for link in links)
-    exact_model = complete and not tally.gaps and run.scenario.run.clock == "deadline" and \
-        late_samples == 0 and lost == 0 and tally.stale == 0
-    model_dev = _sampled_data(run) if exact_model else None
+    dev, model_dev = _model_deviations(run) if complete else (None, None)
+    on_time = run.scenario.run.clock == "deadline" and late_samples == 0 and lost == 0 and tally.stale == 0
     logs, wire = run.logs, run.wire
     missing = [i for i in range(run.n) if i not in logs]
     u_scale = max([1.0] + [float(np.max(np.abs(log["u"]))) for log in logs.values()])
@@ -444,13 +450,12 @@ def verify(rundir: Path) -> dict:
         "plant": tally.dx_max <= 1e-9,
         "causality": tally.early == 0,
         "integrity": tally.integrity_bad == 0 and not missing and tally.not_in_wire == 0,
-        # a run cut short cannot be held against the full reference: fidelity is judged on complete runs
-        "fidelity": (dev is not None and dev <= FIDELITY_TOL) if complete else None,
-        # against the exact model of the loop: judged only where every sample came in time
-        "sampled_data": None if model_dev is None else model_dev <= SAMPLED_DATA_TOL,
+        # a run cut short cannot be held against the whole model run: judged on complete runs
+        "fidelity": (dev <= FIDELITY_TOL) if complete else None,
+        # the same model, to round-off: judged where every sample came in time on a deadline clock
+        "sampled_data": (model_dev <= SAMPLED_DATA_TOL) if complete and on_time else None,
         "complete": complete,
     }
-    summary = _run_figures(run)
     err = np.frombuffer(tally.errors, dtype=float) * 1e3 if tally.errors else np.zeros(1)
     latency = wire.latency_ms if wire is not None and len(wire.latency_ms) else None
     return {
@@ -460,7 +465,9 @@ def verify(rundir: Path) -> dict:
         "lost_samples": lost, "stale_reads": tally.stale,
         "early_uses": tally.early, "max_abs_du": tally.du_max, "max_rel_dx": tally.dx_max,
         "fidelity_deviation": dev, "fidelity_tolerance": FIDELITY_TOL,
-        "sampled_data_deviation": model_dev, "sampled_data_tolerance": SAMPLED_DATA_TOL, "missing_agents": missing,
+        "sampled_data_deviation": model_dev, "sampled_data_tolerance": SAMPLED_DATA_TOL,
+        # against the continuous loop of the design (zennet simulate): what sampling costs, not a check
+        "continuous_deviation": _continuous_deviation(run), "missing_agents": missing,
         "losses": losses, "gaps": tally.gaps,
         "beyond_margin": {"ticks": len(tally.beyond_t), "first_t": min(tally.beyond_t, default=None),
                           "last_t": max(tally.beyond_t, default=None), "max_target": tally.beyond_max},

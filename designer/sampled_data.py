@@ -91,6 +91,7 @@ class LiftedLoop:
         self.interpolate = interpolation == "linear"
         self.neighbours = [graphs.neighbours(self.laplacian, i) for i in range(n_agents)]
         self._modes = self._modal_data()
+        self._a, self._b = np.asarray(a, float), np.asarray(b, float)
 
     def _modal_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per Laplacian eigenvalue and decoupled block, (Phi - Gamma F0, Gamma (F1 - lambda G))."""
@@ -118,6 +119,20 @@ class LiftedLoop:
     def rate(self, tau: float) -> float:
         """The decay rate -ln(rho) / T of the slowest mode (negative: growth), 1/s."""
         return -math.log(max(self.radius(tau), 1e-300)) / self.period
+
+    def continuous_rate(self, tau: float) -> float:
+        """The decay rate of the continuous loop at the same delay: minus the spectral abscissa of
+        x' = (A - B F0) x + B (F1 - lambda G) x(t - tau) over the Laplacian's modes."""
+        from designer.characteristic import spectral_abscissa
+
+        law, a, b = self.law, self._a, self._b
+        mats = [a - b @ law.F0, b @ law.F1, b @ law.G]
+        worst = -math.inf
+        for lam in graphs.spectrum(self.laplacian).values:
+            for idx in unique_blocks(*mats):
+                ix = np.ix_(idx, idx)
+                worst = max(worst, spectral_abscissa(mats[0][ix], mats[1][ix] - lam * mats[2][ix], tau))
+        return -worst
 
     def _modal_radius(self, reads: list[tuple[int, float]]) -> float:
         """All agents on one phase and every read alike: one system per Laplacian eigenvalue,

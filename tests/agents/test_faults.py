@@ -252,13 +252,16 @@ def test_a_full_disk_stops_recording_with_a_clear_error_and_keeps_the_files_read
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
 
 
-def test_a_delay_off_by_one_tick_passes_fidelity_and_is_caught_by_the_sampled_data_model(tmp_path, ring_design):
-    """Every agent's delay lines hold tau + T: a systematic error of one tick. The 2 % fidelity
-    against the continuous reference lets it through; the exact sampled-data model does not."""
+def test_a_delay_off_by_one_tick_is_caught_against_the_sampled_data_model(tmp_path, ring_design):
+    """Every agent's delay lines hold tau + T: a systematic error of one tick. It stays within 2 % of
+    the spread from the continuous loop and from the sampled-data model alike (what a 2 % tolerance
+    lets through); the round-off comparison with the sampled-data model catches it."""
     report = _live(tmp_path, ring_design, delay_offset={i: 1 / 200 for i in range(5)})
-    assert report["checks"]["fidelity"] is True, report["fidelity_deviation"]  # what 2 % lets through
+    assert report["continuous_deviation"] < 0.02  # 2 % of the continuous loop would let it through
     assert report["late_samples"] == 0 and report["lost_samples"] == 0  # judged: every sample in time
     assert report["checks"]["sampled_data"] is False and report["sampled_data_deviation"] > 1e-6
+    assert report["fidelity_deviation"] < 0.02  # what 2 % lets through, against either reference
     assert not report["verified"]
-    report_line(f"delay off by one tick: fidelity {report['fidelity_deviation']:.4f} (tolerance 0.02), "
-                f"sampled-data deviation {report['sampled_data_deviation']:.2e} (tolerance 1e-9)")
+    report_line(f"delay off by one tick: {report['continuous_deviation']:.4f} from the continuous loop "
+                f"(2 % passes), fidelity {report['fidelity_deviation']:.4f} against the sampled-data model "
+                f"(tolerance 0.02), state deviation {report['sampled_data_deviation']:.2e} (tolerance 1e-9)")
