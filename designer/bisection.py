@@ -2,7 +2,7 @@
 
 The interval [lo, hi] always has a proven-feasible lo. A step that is not proven feasible
 moves hi down; only a proven-feasible step moves lo up, so an "unknown" can never become the bound.
-The loop stops when hi - lo <= tol. Feasibility is assumed monotone in tau (ERRATA.md); the log of
+The loop stops when hi - lo <= tol. Feasibility is assumed monotone in tau (docs/readings.md#g-monotone); the log of
 every step (tau, verdict, solver status, seconds, detail) is kept so that a violation can be seen.
 """
 

@@ -1,17 +1,17 @@
 """Chapter 4: delay-dependent LQR synthesis of K for u_i = -K x_i - H z_i(t - tau) (4.5), H fixed.
 
 Mode l of the network is x_l' = (A - BK) x_l + A_l x_l(t - tau) with A_l = -lambda_l B H (4.13)
-(ERRATA.md: the "+lambda_l B H" of Remarks 4.4-4.5 is a sign slip). One gain K = Y W^-1 serves
+(the "+lambda_l B H" of Remarks 4.4-4.5 is a sign slip: docs/readings.md#c4-sign). One gain K = Y W^-1 serves
 every distinct Laplacian eigenvalue (lambda = 0 included); all modes share W and Y.
 
 - :func:`delay_independent`  Theorem 4.3.1 (4.17)-(4.20), solved as the well-posed limit problem of
-  ERRATA.md: S = H' Sigma H, T = Sigma^-1 a decision variable, so the mode condition is
+  docs/readings.md#c4-independent: S = H' Sigma H, T = Sigma^-1 a decision variable, so the mode condition is
   [[AW - BY + (.)' + lambda^2 B T B', W H', W Q^1/2, Y'], [*, -T, 0, 0], [*, *, -I, 0],
   [*, *, *, -R^-1]] < 0, with Z1 >= W^-1, Z2 >= H' T^-1 H; minimise trace(Z1 + tau Z2) (4.21).
 - :func:`delay_dependent_fixed`  Theorem 4.3.2 (4.40)-(4.42) for a known tau and alpha0, alpha1,
-  reading (4.41) as ERRATA.md says (-I/tau and -R^-1/tau blocks); bound (4.43).
+  reading (4.41) as docs/readings.md#c4-fixed says (-I/tau and -R^-1/tau blocks); bound (4.43).
 - :func:`delay_dependent_varying`  Theorem 4.3.3 (4.67)-(4.70) for 0 <= tau(t) <= tau_m, with the
-  readings of ERRATA.md: -R^-1 last block, W1 (A + A_l)' in Phi_l, one F-bar for all modes.
+  readings of docs/readings.md#c4-varying: -R^-1 last block, W1 (A + A_l)' in Phi_l, one F-bar for all modes.
 
 The reported ``cost_bound`` is the sum of the per-mode bounds over the N modes (unit initial
 covariance per mode), as for Theorem 3.3.1.
@@ -58,7 +58,7 @@ SECOND_SOLVER = ("SCS", {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 5000})
 
 def _solve(objective, cons, second_opinion: bool = True) -> tuple[str, float | None]:
     """Clarabel first; when it does not report a verified solution, SCS gives a second opinion
-    (ERRATA.md: a status other than optimal is not yet "infeasible"). The status names both."""
+    (docs/readings.md#g-homogeneous: a status other than optimal is not yet "infeasible"). The status names both."""
     prob = cp.Problem(cp.Minimize(objective), cons)
     statuses = []
     solvers = ((SOLVER, SOLVER_OPTIONS),) + ((SECOND_SOLVER,) if second_opinion else ())
@@ -167,13 +167,13 @@ def _builder_4_3_3(a, b, h, q, r, tau_m):
     def mode(lam: float) -> list:
         al = -lam * b @ h
         bound = sym_bmat([[s_bar, None, s_bar @ al.T], [None, f1, f2], [None, None, f3]], [n, n, n])  # (4.68)
-        phi = w3 - w2.T + w1 @ (a + al).T + tau_m * f2 - y.T @ b.T  # (4.70), ERRATA reading
+        phi = w3 - w2.T + w1 @ (a + al).T + tau_m * f2 - y.T @ b.T  # (4.70), readings.md#c4-varying
         big = sym_bmat([
             [w2 + w2.T + tau_m * f1, phi, tau_m * w2.T, w1 @ q_half, y.T],
             [None, -w3 - w3.T + tau_m * f3, tau_m * w3.T, None, None],
             [None, None, -tau_m * s_bar, None, None],
             [None, None, None, -np.eye(n), None],
-            [None, None, None, None, -r_inv]], [n, n, n, n, m])  # (4.69), -R^-1 (ERRATA)
+            [None, None, None, None, -r_inv]], [n, n, n, n, m])  # (4.69), -R^-1 (readings.md#c4-varying)
         return [bound >> EPS * np.eye(3 * n), big << -EPS * np.eye(big.shape[0])]
 
     return common, mode, cp.trace(zt), (w1, y)

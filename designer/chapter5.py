@@ -1,6 +1,6 @@
 """Chapter 5: delayed static output feedback designed by DIRECT search.
 
-Control law (5.9), with ERRATA.md's sign of the offset:
+Control law (5.9), with the sign of the offset of docs/readings.md#c5-offsets:
     u_i = -K1 y_i(t) + K2 y_i(t - tau) + K2 (beta z_i(t - tau) + d_i),  K1 = k1 I, K2 = k2 I.
 Mode i of the network (5.28)-(5.30): x' = (A - B K1 C) x + lambda_i B K2 C x(t - tau), lambda_i an
 eigenvalue of I + beta L (all >= 1). A decay rate alpha is certified by Proposition 5.3.1: Gu's
@@ -70,7 +70,7 @@ def formation_offsets(plant: OutputPlant, k1: float, k2: float, beta: float, lap
 
     The equilibrium condition A x_f,i + B u_i = 0 with u_i of (5.9) and d_i unknown is solved by
     least squares; a nonzero residual means the formation cannot be held (ValueError). For (5.3)
-    this is (5.20) with the sign of ERRATA.md: d_i = (k1/k2 - 1) p_i - beta z_i(p).
+    this is (5.20) with the sign of docs/readings.md#c5-offsets: d_i = (k1/k2 - 1) p_i - beta z_i(p).
     """
     law = plant.law(k1, k2, beta)
     z = laplacian @ targets
@@ -176,7 +176,7 @@ def search(case: str, bounds: dict[str, tuple[float, float]], weights: tuple[flo
 
     ``feasible(k1, k2, tau, alpha)`` is the constraint; points not certified cost PENALTY. The budget is
     ``max_evaluations`` counted here (scipy's own count overshoots on penalty plateaus), and the
-    best point is the best logged feasible evaluation (ERRATA.md on scipy's ``res.x``).
+    best point is the best logged feasible evaluation (docs/readings.md#c5-direct on scipy's ``res.x``).
     """
     names = ("k1", "k2", "tau") + (("alpha",) if case == "B" else ())
     if case not in ("A", "B") or (case == "A" and alpha is None):

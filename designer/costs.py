@@ -7,10 +7,10 @@ equations and exist to test that identity.
 
 - Trace(P*) (3.130): ARE with Q1 + lambda Q2 per mode (the centralised optimum).
 - Trace(Ps) (3.132): Lyapunov equation of A - BK - lambda B Phi K with weight
-  Q1 + lambda Q2 + (K + lambda Phi K)' R (K + lambda Phi K) (ERRATA.md: the last factor is K, not BK).
+  Q1 + lambda Q2 + (K + lambda Phi K)' R (K + lambda Phi K) (the last factor is K, not BK: docs/readings.md#c3-ps).
 - Trace(Pk) (3.133): the Borrelli-Keviczky controller (3.114) with M = L: mode gain
   -(K1 - lambda K2), K1 = R^-1 B' P1-tilde, K2 = R^-1 B' P2, P1-tilde = P1 + (N_L - 1) P2
-  (ERRATA.md), from the ARE (3.105) of N_L = delta_max + 1 agents on the complete graph.
+  (docs/readings.md#c3-bk), from the ARE (3.105) of N_L = delta_max + 1 agents on the complete graph.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Three certificates of the same network condition, all exact reformulations or so
 
 - ``modal``    one small LMI per distinct nonzero Laplacian eigenvalue and per decoupled block,
                tested hardest mode (largest lambda) first, stopping at the first one not
-               certified. Equivalent to the network LMI (ERRATA.md, "General").
+               certified. Equivalent to the network LMI (docs/readings.md#g-modal).
 - ``vertices`` one LMI per block with variables shared by the two vertices
                lambda in {lambda_2, lambda_max}: certifies every mode in between (affine in A1),
                at the price of some conservatism; its size does not grow with N.

@@ -8,7 +8,7 @@ in between (the polytopic certificate used for large networks).
 
 - :func:`implicit`     Proposition 4 / 3.4.1, (B.19)-(B.21), fixed delay (implicit model transformation).
 - :func:`discretized`  Proposition 5 / 3.4.2, (B.24)-(B.44), Gu's discretized functional, n_p parts,
-                       with ERRATA's reading: D1p^a holds (Q_{p-1} - Q_p); R-tilde is the full
+                       with the readings of docs/readings.md#c3-discretized and #c5-sign: D1p^a holds (Q_{p-1} - Q_p); R-tilde is the full
                        (n_p+1)x(n_p+1) block matrix of R_pq; S-tilde = diag(S_p / h).
 - :func:`descriptor`   Proposition 6, (B.56)-(B.60), Fridman's descriptor method, time-varying delay
                        0 <= tau(t) <= tau_m; the (1,2) block of (B.58) is [0 A1'] P.
@@ -130,7 +130,7 @@ def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> 
             d0s = ha0t @ qs + hr * (r(0, i - 1) + r(0, i)) - qd  # (B.39)
             d1s = ha1 @ qs - hr * (r(npart, i - 1) + r(npart, i))  # (B.40)
             d0a = -ha0t @ qd - hr * (r(0, i - 1) - r(0, i))  # (B.43)
-            d1a = -ha1 @ qd + hr * (r(npart, i - 1) - r(npart, i))  # (B.44), ERRATA
+            d1a = -ha1 @ qd + hr * (r(npart, i - 1) - r(npart, i))  # (B.44), readings.md#c5-sign
             cs, ca = 1 + i, 1 + npart + i
             lmi2[0][cs], lmi2[1][cs] = -d0s, -d1s
             lmi2[0][ca], lmi2[1][ca] = -d0a, -d1a
@@ -158,7 +158,7 @@ def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> 
 def descriptor(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:
     """Proposition 6 (B.56)-(B.60), for every delay 0 <= tau(t) <= tau_m (tau_m set by ``check``).
 
-    With P = [[P1, 0], [P2, P3]], Z = [[Z1, Z2], [*, Z3]] (symmetric, ERRATA.md) and
+    With P = [[P1, 0], [P2, P3]], Z = [[Z1, Z2], [*, Z3]] (symmetric, docs/readings.md#c3-prop6) and
     A-bar = [[0, I], [A0 + A1, -I]]:  P1 > 0, R > 0, [[R, [0 A1'] P], [*, Z]] > 0 and
     P' A-bar + A-bar' P + tau_m Z + diag(0, tau_m R) < 0.
     """

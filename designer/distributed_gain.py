@@ -8,7 +8,7 @@ W_l = diag(W_l1, W2), Z_l = diag(Z_l1, Z2) (3.30) and Y-hat = [0, Y2] (3.31):
     [[Psi_l, W_l (Q1 + lambda_l Q2)^1/2, (lambda_l Y + K W_l)'], [*, -I, 0], [*, *, -R^-1]] <= 0  (3.33)
 
 Psi_l = A_c W_l - lambda_l B Y + W_l A_c' - lambda_l Y' B', and Phi = Y2 W2^-1 K2-hat^-1.
-Modes with equal eigenvalues give identical LMIs (ERRATA.md), so one LMI pair is solved per distinct
+Modes with equal eigenvalues give identical LMIs (docs/readings.md#g-modal), so one LMI pair is solved per distinct
 eigenvalue (lambda = 0 included) and its trace is counted by multiplicity.
 
 Where Q1 + lambda Q2 is positive definite, the equivalent form (3.54) (blocks W Q_l and -Q_l) is

@@ -1,7 +1,7 @@
 """Undirected communication graphs, their Laplacians and Laplacian spectra.
 
 The Laplacian L = D - Adj of an undirected connected graph is symmetric positive semi-definite with
-zero row sums and rank N - 1 (section 3.2.1). Every Laplacian is validated before use (ERRATA.md: a
+zero row sums and rank N - 1 (section 3.2.1). Every Laplacian is validated before use (docs/readings.md#g-laplacian: a
 misprinted Laplacian can look fine to ``eigvalsh``, which reads one triangle only).
 """
 

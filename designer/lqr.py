@@ -61,7 +61,7 @@ class NodeLqr:
     P: np.ndarray  # n x n Riccati solution
     T_r: np.ndarray  # orthogonal regular-form transform (identity if B is already regular)
     T_hat: np.ndarray  # (3.16), in regular coordinates
-    cost: float  # Trace(P): the node cost 33.63 of section 3.6 (ERRATA.md)
+    cost: float  # Trace(P): the node cost 33.63 of section 3.6 (docs/readings.md#c3-node-cost)
 
     @property
     def T(self) -> np.ndarray:

@@ -3,7 +3,7 @@
 With A0 = I_N (x) F and A1 = -L (x) G (F = A - BK, G = B Phi K for chapter 3), the orthogonal
 change X -> (V' (x) I) X, L = V Lambda V', splits the network into one n x n system per Laplacian
 eigenvalue: x_l' = F x_l - lambda_l G x_l(t - tau). Stability, every LMI test of appendix B and the
-exact margin split the same way (ERRATA.md, "General").
+exact margin split the same way (docs/readings.md#g-modal).
 
 Inside one mode, a block-diagonal pattern shared by F and G (the decoupled x and y axes of the
 planar double integrator) splits it further; identical blocks are kept once.

@@ -66,7 +66,7 @@ def test_lower_integer_alpha_infeasible_along_the_diagonal_only():
         with pytest.raises(c4.Chapter4Infeasible):
             c4.delay_dependent_fixed(A, B, H1, Q, R, SPECTRA["ring"], 5, tau=0.1, alpha0=a, alpha1=a,
                                      thorough=False)
-    # ERRATA.md: off the diagonal a lower integer pair can be feasible
+    # docs/readings.md#c4-fixed: off the diagonal a lower integer pair can be feasible
     feasible = []
     for a0 in (1.0, 2.0, 3.0):
         for a1 in (1.0, 2.0, 3.0):

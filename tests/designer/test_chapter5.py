@@ -31,7 +31,7 @@ def targets() -> np.ndarray:
 
 def test_thesis_points_are_certified_and_below_the_exact_rate():
     check = c5.Proposition531(plant_5_3(), EIG, 1)
-    for k1, k2, tau, alpha in [(10 + 10 * 5 / 6, 11.2963, 1 / 6, 1.0),  # (5.59), ERRATA reading
+    for k1, k2, tau, alpha in [(10 + 10 * 5 / 6, 11.2963, 1 / 6, 1.0),  # (5.59), readings.md#c5-direct
                                (7.9936, 4.8889, 0.29136, 0.7915)]:  # (5.61)
         assert check(k1, k2, tau, alpha)[0] is Verdict.FEASIBLE
         assert alpha <= c5.exact_decay_rate(plant_5_3(), EIG, k1, k2, tau)
@@ -52,7 +52,7 @@ def test_offsets_make_the_square_the_equilibrium_not_its_mirror():
     plant = plant_5_3()
     k1, k2, beta = 7.9936, 4.8889, 0.1
     d = c5.formation_offsets(plant, k1, k2, beta, LAP, targets())
-    # (5.20) with ERRATA's sign: d_i = (k1/k2 - 1) p_i - beta z_i(p)
+    # (5.20) with the sign of readings.md#c5-offsets: d_i = (k1/k2 - 1) p_i - beta z_i(p)
     expected = (k1 / k2 - 1) * SQUARE - beta * (LAP @ SQUARE)
     np.testing.assert_allclose(d, expected, atol=1e-12)
     law = plant.law(k1, k2, beta, d)

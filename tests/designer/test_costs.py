@@ -9,7 +9,7 @@ def test_section_3_6_3_costs(thesis_design):
     spec, d = thesis_design
     assert round(d.cost_centralized, 2) == pytest.approx(751.20, abs=0.011)  # printed 751.19 (truncated)
     assert round(d.cost_closed_loop, 1) == 759.2  # Table 3.2: 759.1 (truncated), Table 3.4: 759.2
-    # Printed 751.66; every reading gives 751.63 (ERRATA.md), so ours is pinned.
+    # Printed 751.66; every reading gives 751.63 (docs/readings.md#c3-costs), so ours is pinned.
     assert round(d.cost_borrelli_keviczky, 2) == 751.63
 
 

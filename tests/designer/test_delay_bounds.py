@@ -14,7 +14,7 @@ def test_table_3_3(thesis_design):
     b = d.delay_bounds()
     assert round(b["implicit"], 3) == 0.145  # Proposition 3.4.1
     assert 0.20 <= b["discretized_np1"] < 0.21  # Proposition 3.4.2, n_p = 1: printed 0.20
-    # Proposition 6 does not reproduce the printed 0.20 under any reading (ERRATA.md): a
+    # Proposition 6 does not reproduce the printed 0.20 under any reading (docs/readings.md#c3-prop6): a
     # time-varying-delay certificate is more conservative. Ours is pinned: about half.
     assert b["descriptor"] == pytest.approx(0.1015, abs=3e-4)
     exact = b["exact"]
@@ -33,7 +33,7 @@ def test_table_3_4_delay(q2, printed):
     if q2 == 75.0:
         assert int(b["discretized_np1"] * 100) / 100 == printed  # truncated to two decimals
     else:
-        # ERRATA.md: the printed 0.10 s is below what Prop. 5 gives (ours: 0.114)
+        # docs/readings.md#c3-table34: the printed 0.10 s is below what Prop. 5 gives (ours: 0.114)
         assert b["discretized_np1"] > printed + 0.01
 
 

@@ -17,7 +17,7 @@ def largest(method, a0, a1, hi, n_parts=1, tol=1e-4):
 
 @pytest.mark.parametrize("n_parts,expected", [(1, 6.0593), (2, 6.1655)])
 def test_discretized_reproduces_gu_kharitonov_chen(n_parts, expected):
-    # ERRATA.md sanity check: r_max 6.0593 / 6.1655 / 6.1712 for n_p = 1 / 2 / 3, analytic 6.17258.
+    # docs/readings.md#c5-sign, the book's check: r_max 6.0593 / 6.1655 / 6.1712 for n_p = 1 / 2 / 3, analytic 6.17258.
     # With the printed "+" in (B.44) the test would certify beyond the analytic limit.
     exact = delay_margin(GKC_A0, GKC_A1).tau
     tau = largest("discretized", GKC_A0, GKC_A1, exact, n_parts)

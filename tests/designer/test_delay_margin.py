@@ -25,7 +25,7 @@ def test_scalar_consensus_margin_is_pi_over_2_lambda_max(topology, n):
 
 
 def test_gkc_book_example():
-    # Gu, Kharitonov & Chen: analytic delay limit 6.17258 (ERRATA.md, chapter 5 note)
+    # Gu, Kharitonov & Chen: analytic delay limit 6.17258 (docs/readings.md#c5-sign)
     a0, a1 = np.array([[-2.0, 0.0], [0.0, -0.9]]), np.array([[-1.0, 0.0], [-1.0, -1.0]])
     assert delay_margin(a0, a1).tau == pytest.approx(6.17258, abs=5e-6)
 

@@ -16,7 +16,7 @@ def test_section_3_6_step_1():
     np.testing.assert_allclose(res.K, np.kron([[3.1623, 4.0404]], np.eye(2)), atol=5e-5)
     np.testing.assert_allclose(res.P, np.kron([[12.7767, 3.1623], [3.1623, 4.0404]], np.eye(2)), atol=1.5e-4)
     np.testing.assert_allclose(res.T_hat, np.kron([[1, 0], [0.7827, 1]], np.eye(2)), atol=5e-5)
-    assert round(res.cost, 2) == 33.63  # node cost = Trace(P) (ERRATA.md)
+    assert round(res.cost, 2) == 33.63  # node cost = Trace(P) (docs/readings.md#c3-node-cost)
     # Riccati residual (3.15) and K = R^-1 B' P (3.14)
     resid = res.P @ a + a.T @ res.P + 10 * np.eye(4) - res.P @ b @ b.T @ res.P
     assert np.abs(resid).max() < 1e-9
