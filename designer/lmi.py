@@ -1,6 +1,6 @@
 """Tri-state LMI feasibility, solved with cvxpy and Clarabel on the homogeneous problem.
 
-ERRATA.md, "General": the delay-stability LMIs are homogeneous in their decision variables, so a
+docs/readings.md#g-homogeneous: the delay-stability LMIs are homogeneous in their decision variables, so a
 strict system F_k(x) > 0, k = 1..K, is feasible iff the normalised problem
 
     maximise t   subject to   t I <= F_k(x),  k = 1..K,   sum_k trace F_k(x) <= 1
@@ -126,30 +126,76 @@ class StrictLmiSystem:
         return total
 
     def check(self) -> LmiCheck:
+        """Solve with Clarabel on the compiled problem and judge the point (module docstring).
+
+        The problem is compiled once (cvxpy's DPP data); each check applies the parameters, hands
+        that data to Clarabel directly, as cvxpy's own ``solve`` would, and checks the returned
+        point on the compiled LMIs' own matrices, F_k(x*) = s_k + t* I for the cone slacks s = b - A x*:
+        cvxpy's unpacking of the solution, half of a small check's time, is skipped."""
         start = time.perf_counter()
         try:
-            with warnings.catch_warnings():  # "inaccurate" is a status here, turned into UNKNOWN
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=SOLVER, **SOLVER_OPTIONS)
-            status = str(self.problem.status)
-        except cp.error.SolverError as exc:  # numerical breakdown: not a verdict
+            data, _, _ = self.problem.get_problem_data(SOLVER)
+            solution = _clarabel(data)
+        except (cp.error.SolverError, ValueError, RuntimeError) as exc:  # numerical breakdown: not a verdict
             return LmiCheck(Verdict.UNKNOWN, None, f"solver error: {exc}", time.perf_counter() - start)
         seconds = time.perf_counter() - start
-        t = self._t.value
-        if t is None or status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            return LmiCheck(Verdict.UNKNOWN, None if t is None else float(t), status, seconds)
-        t = float(t)
-        if t > 0 and self._certified():  # a verified point proves feasibility, whatever the status
+        status = _status(str(solution.status))
+        x = np.asarray(solution.x, dtype=float)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or not np.all(np.isfinite(x)):
+            return LmiCheck(Verdict.UNKNOWN, None, status, seconds)
+        t = -float(data["c"] @ x)  # the objective is max t: c = -e_t
+        if t > 0 and self._certified(data, x, t):  # a verified point proves feasibility, whatever the status
             return LmiCheck(Verdict.FEASIBLE, t, status, seconds)
         return LmiCheck(Verdict.UNKNOWN, t, status, seconds)
 
-    def _certified(self) -> bool:
-        """Independent check of the returned point: every F_k(x*) is positive definite."""
-        for f in self._positive:
-            val = np.asarray(f.value, dtype=float)
-            if not np.all(np.isfinite(val)):
-                return False
-            val = 0.5 * (val + val.T)
-            if np.linalg.eigvalsh(val)[0] <= self.feasible_eig:
+    def _certified(self, data: dict, x: np.ndarray, t: float) -> bool:
+        """Independent check of the returned point: every F_k(x*) is positive definite, with
+        F_k(x*) - t* I the cone slack of LMI k in the compiled problem (numpy's eigenvalues)."""
+        dims = data["dims"]
+        slack = data["b"] - data["A"] @ x
+        offset = dims.zero + dims.nonneg
+        for k in dims.psd:
+            m = k * (k + 1) // 2
+            block = unsvec(slack[offset:offset + m], k) + t * np.eye(k)
+            offset += m
+            if not np.all(np.isfinite(block)) or np.linalg.eigvalsh(block)[0] <= self.feasible_eig:
                 return False
         return True
+
+
+def unsvec(v: np.ndarray, k: int) -> np.ndarray:
+    """The symmetric k x k matrix of Clarabel's PSD triangle: the upper triangle column by column,
+    off-diagonal entries scaled by sqrt(2)."""
+    out = np.zeros((k, k))
+    iu = np.triu_indices(k)
+    order = np.lexsort((iu[0], iu[1]))  # column-major: by column, then row
+    rows, cols = iu[0][order], iu[1][order]
+    vals = np.where(rows == cols, v, v / np.sqrt(2.0))
+    out[rows, cols] = vals
+    out[cols, rows] = vals
+    return out
+
+
+def _status(name: str) -> str:
+    """Clarabel's status name as cvxpy's status, by cvxpy's own map (the one map)."""
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+
+    return CLARABEL.STATUS_MAP.get(name, cp.SOLVER_ERROR)
+
+
+def _clarabel(data: dict):
+    """Clarabel on cvxpy's problem data, with the settings cvxpy's own solve uses (DefaultSettings,
+    quiet, ``SOLVER_OPTIONS``)."""
+    import clarabel
+    import scipy.sparse as sp
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
+
+    q = data["c"]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in SOLVER_OPTIONS.items():
+        setattr(settings, key, value)
+    p = sp.csc_array((q.size, q.size))
+    solver = clarabel.DefaultSolver(p, q, sp.csc_array(data["A"]), data["b"], dims_to_solver_cones(data["dims"]),
+                                    settings)
+    return solver.solve()
