@@ -94,22 +94,33 @@ def score(scenario: Scenario, design: DesignedLaw, traj: Trajectory) -> dict:
                            None if targets is None else targets[:, pos])
 
 
-def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory, run_id: str) -> None:
-    """Write the trajectory in the shared MCAP layout (every step, every agent)."""
+def record_grid(traj: Trajectory, rate_hz: float | None) -> np.ndarray:
+    """The steps written to trajectory.mcap: those on the live run's tick grid k / rate_hz (so that
+    live and simulated files line up tick for tick), or every step (``rate_hz`` None)."""
+    if rate_hz is None:
+        return np.arange(len(traj.t))
+    ticks = np.arange(int(np.floor(traj.t[-1] * rate_hz + 1e-9)) + 1) / rate_hz
+    return np.unique(np.clip(np.round(ticks / traj.dt).astype(int), 0, len(traj.t) - 1))
+
+
+def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory, run_id: str,
+           every_step: bool = False) -> None:
+    """Write the trajectory in the shared MCAP layout: every agent on the live tick grid
+    (``[run] rate_hz``), or at every integration step with ``every_step``."""
     lap = scenario.graph.laplacian
     n_agents = lap.shape[0]
     neigh = {i: graphs.neighbours(lap, i) for i in range(n_agents)}
     link_index = {link: e for e, link in enumerate(traj.links)}
     with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source,
                       design.document) as rec:
-        for k, t in enumerate(traj.t):
-            t = float(t)
+        for tick, k in enumerate(record_grid(traj, None if every_step else scenario.run.rate_hz)):
+            t = float(traj.t[k])
             for i in range(n_agents):
                 samples = []
                 for j in neigh[i]:
                     tau = float(traj.tau[k] if not traj.links else traj.tau[k, link_index[(i, j)]])
                     samples.append({"sender": j, "seq": None, "sample_time": t - tau, "age": tau, "target": tau})
-                rec.tick(i, k, t, traj.x[k, i], traj.u[k, i], traj.z[k, i], samples)
+                rec.tick(i, tick, t, traj.x[k, i], traj.u[k, i], traj.z[k, i], samples)
 
 
 def parse_sweep(text: str) -> np.ndarray:
@@ -149,7 +160,7 @@ def sweep(scenario: Scenario, design: DesignedLaw, taus: np.ndarray, say) -> dic
 
 
 def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
-         duration: float | None, sweep_spec: str | None, figures: bool, say) -> dict:
+         duration: float | None, sweep_spec: str | None, figures: bool, say, every_step: bool = False) -> dict:
     outdir.mkdir(parents=True, exist_ok=True)
     scenario.copy_data_files(outdir)
     design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
@@ -184,7 +195,7 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
     else:
         summary["stable_tau_interval"] = design.document.get("stable_tau_interval")
         summary["final_formation"] = traj.x[-1][:, list(scenario.agent.positions)].tolist()
-    record(outdir / "trajectory.mcap", scenario, design, traj, run_id=f"{scenario.name}-sim")
+    record(outdir / "trajectory.mcap", scenario, design, traj, run_id=f"{scenario.name}-sim", every_step=every_step)
     (outdir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if figures:
         from agents import figures as fig

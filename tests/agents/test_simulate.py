@@ -17,7 +17,7 @@ CONFIG = ROOT / "configs" / "ch3_ring5.toml"
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim")
-    assert main(["simulate", str(CONFIG), "-o", str(out), "--duration", "2", "-q"]) == 0
+    assert main(["simulate", str(CONFIG), "-o", str(out), "--duration", "2", "-q", "--every-step"]) == 0
     return out
 
 
@@ -47,6 +47,20 @@ def test_mcap_holds_the_reference_trajectory(short_run):
         first = rec.used[i][500]
         assert sorted(s["sender"] for s in first) == sorted({(i + 1) % 5, (i - 1) % 5})
         assert all(s["age"] == s["target"] == pytest.approx(0.14) for s in first)
+
+
+def test_the_default_record_is_the_live_tick_grid(short_run, tmp_path):
+    out = tmp_path / "grid"
+    assert main(["simulate", str(CONFIG), "-o", str(out), "--design", str(short_run / "design.json"), "--duration",
+                 "2", "-q", "--no-figures"]) == 0
+    scenario = load(CONFIG)
+    traj = sim.run(scenario, load_design(short_run / "design.json", scenario), duration=2.0)
+    rec = read_run(out / "trajectory.mcap")
+    every = int(round(1 / (scenario.run.rate_hz * scenario.run.dt)))  # 200 Hz over 1 ms steps: every 5th
+    for i in range(5):
+        np.testing.assert_array_equal(rec.t[i], traj.t[::every])  # the ticks a live run logs: k / rate_hz
+        np.testing.assert_array_equal(rec.x[i], traj.x[::every, i])
+        assert rec.tick[i].tolist() == list(range(len(traj.t[::every])))
 
 
 def test_design_file_and_on_the_fly_design_agree(short_run):
@@ -92,7 +106,7 @@ def test_delay_section_rejections():
 
 
 def test_chapter4_laws_converge_and_cost_about_the_plain_lqr(tmp_path):
-    # ERRATA.md: only the ratios of the printed costs mean something: about 1.04 (Thm 4.3.2) and
+    # docs/readings.md#c4-costs: only the ratios of the printed costs mean something: about 1.04 (Thm 4.3.2) and
     # 1.03 (Thm 4.3.3) against the plain LQR (4.102). Our initial conditions differ from the
     # thesis's (not printed), so the check is the shape: converged, a little above the plain LQR.
     for name in ("ch4_ring5_fixed", "ch4_ring5_varying"):
