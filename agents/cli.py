@@ -77,7 +77,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     mode = rerun_view.parse_mode(args.rerun)
     result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
-                           args.duration, args.sweep_delay, not args.no_figures, progress)
+                           args.duration, args.sweep_delay, not args.no_figures, progress, args.every_step)
     if mode.kind != "off" and args.sweep_delay is None:
         from agents.replay import replay_to_rerun
 
@@ -348,6 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep-delay", default=None, metavar="START:STOP:STEP",
                    help="cost J against fixed delays (Fig. 3.22) instead of one run")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument("--every-step", action="store_true",
+                   help="write every integration step to trajectory.mcap (default: the live run's tick grid)")
     s.add_argument("--rerun", default="off", metavar="MODE",
                    help="the run's Rerun view, as launch draws it: off (default), save (OUTDIR/run.rrd), spawn, connect=URL")
     la = _run_parser(sub, "launch", "run the scenario live: one process per agent over Zenoh, then verify",

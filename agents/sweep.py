@@ -208,7 +208,7 @@ def _edge(spec: SweepSpec, design: Path, lo: float, hi: float, stable_below: boo
         row = run_point(spec, design, "tau", mid, duration)
         rows.append(row)
         save()
-        say(f"  bisection [{lo:.4f}, {hi:.4f}] s: tau = {mid:.4f} s {'converges' if row['converged'] else 'does not'}"
+        say(f"bisection [{lo:.4f}, {hi:.4f}] s: tau = {mid:.4f} s {'converges' if row['converged'] else 'does not'}"
             f" (decay rate {_num(row['decay_rate'])} 1/s, {'verified' if row['verified'] else 'NOT verified'})")
         if row["converged"] == stable_below:
             lo = mid
@@ -229,7 +229,7 @@ def find_margin(spec: SweepSpec, design: Path, th: dict, say, rows: list, save) 
         row = run_point(spec, design, "tau", round(tau, 9), duration)
         rows.append(row)
         save()
-        say(f"  bracket: tau = {tau:.4f} s {'converges' if row['converged'] else 'does not'}")
+        say(f"bracket: tau = {tau:.4f} s {'converges' if row['converged'] else 'does not'}")
         return row["converged"]
 
     lo, hi = max(period, 0.5 * upper if interval[0] == 0 else 0.5 * (interval[0] + upper)), 1.2 * upper

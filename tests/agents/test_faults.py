@@ -7,6 +7,7 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents.cli import main
@@ -265,3 +266,27 @@ def test_a_delay_off_by_one_tick_is_caught_against_the_sampled_data_model(tmp_pa
     report_line(f"delay off by one tick: {report['continuous_deviation']:.4f} from the continuous loop "
                 f"(2 % passes), fidelity {report['fidelity_deviation']:.4f} against the sampled-data model "
                 f"(tolerance 0.02), state deviation {report['sampled_data_deviation']:.2e} (tolerance 1e-9)")
+
+
+def test_a_slow_agent_changes_the_trajectory_on_the_wall_clock_and_not_on_the_deadline_clock(tmp_path, ring_design):
+    """Agent 2 sleeps 20 ms in every 50th tick. On the deadline clock its late ticks change nothing:
+    the run is still its exact sampled-data model. On the wall clock its plant runs over the real
+    elapsed time and its samples carry their wake times: the trajectory moves, and the run still
+    re-executes exactly from what it logged."""
+    stall = {2: "0.02:50"}
+    deadline = _live(tmp_path / "deadline", ring_design, stall=stall)
+    assert deadline["run_clock"] == "deadline" and deadline["late_ticks"] >= 5  # the stalls were late ticks
+    assert deadline["checks"]["sampled_data"] is True and deadline["sampled_data_deviation"] == 0.0
+    wall_text = CONFIG.read_text().replace("[run]", '[run]\nclock = "wall"')
+    wall = _live(tmp_path / "wall", ring_design, wall_text, stall=stall)
+    assert wall["run_clock"] == "wall" and wall["late_ticks"] >= 5
+    assert wall["checks"]["sampled_data"] is None  # a wall clock is not the sampled-data model
+    assert wall["fidelity_deviation"] > 1e-6  # the stalls moved the trajectory
+    assert wall["max_abs_du"] == 0.0 and wall["max_rel_dx"] <= 1e-9  # still re-executed exactly
+    assert all(wall["checks"][k] for k in ("control_law", "plant", "causality", "integrity", "complete"))
+    rec = read_run(wall["rundir"] / "agent-2.mcap")
+    steps = np.diff(rec.t[2])
+    assert steps.max() > 0.02 > 0.005 + 1e-3  # a stalled tick: the step it held its input over
+    report_line(f"slow agent (20 ms every 50 ticks): deadline clock {deadline['late_ticks']} late ticks, model deviation "
+                f"0; wall clock {wall['late_ticks']} late ticks, fidelity {wall['fidelity_deviation']:.2e}, "
+                f"longest step {1e3 * steps.max():.1f} ms")
