@@ -148,10 +148,11 @@ def cmd_router(args: argparse.Namespace) -> int:
     from zennet.session import NetworkConfig, install_signal_handlers, open_session
 
     install_signal_handlers()
-    listen = tuple(args.listen or ["tcp/127.0.0.1:7447"])
+    listen = tuple(args.listen or (() if args.config else ["tcp/127.0.0.1:7447"]))
     net = NetworkConfig("router", listen, tuple(args.connect or ()), args.config)
     with open_session(net) as session:
-        print(f"zennet router {session.info.zid()} listening on {', '.join(listen)}", flush=True)
+        where = ", ".join(listen) if listen else f"the endpoints of {args.config}"
+        print(f"zennet router {session.info.zid()} listening on {where}", flush=True)
         try:
             while True:
                 time.sleep(3600)

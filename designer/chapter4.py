@@ -258,8 +258,8 @@ def search_alphas(a, b, h, q, r, eigenvalues, n_agents, tau: float,
         minimize(bound, np.log(np.array(start)), method="Nelder-Mead",
                  options={"xatol": 1e-3, "fatol": 1e-6, "maxfev": 80})
     if not best:
-        raise Chapter4Infeasible(f"Theorem 4.3.2: infeasible for every (alpha0, alpha1) tried on the grid "
-                                 f"{grid}; try a lower H or a sparser graph")
+        raise Chapter4Infeasible(f"Theorem 4.3.2: no (alpha0, alpha1) of the grid {grid} gave a solution; "
+                                 "try a lower H or a sparser graph")
     top = best[0]  # re-solved with the full checks, for its status
     return delay_dependent_fixed(a, b, h, q, r, eigenvalues, n_agents, tau, top.alpha0, top.alpha1)
 

@@ -2,7 +2,7 @@
 delay lines, as an agent will, recording latency and the applied delay error. Tests and
 ``zennet bench network`` start several of them on loopback.
 
-    python -m zennet.probe --run R --id 0 [--port P] --seed-port S --neighbours 1,2 \\
+    python -m agents.bench.probe --run R --id 0 [--port P] --seed-port S --neighbours 1,2 \\
         --rate 200 --duration 3 --t0 T0 --tau 0.1 --out probe-0.json
 
 ``--t0`` is the start on CLOCK_MONOTONIC, shared by every process on one machine. The JSON written
@@ -31,7 +31,7 @@ DRAIN_S = 1.0
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m zennet.probe")
+    p = argparse.ArgumentParser(prog="python -m agents.bench.probe")
     p.add_argument("--run", required=True)
     p.add_argument("--id", type=int, required=True)
     add_port_arguments(p)
