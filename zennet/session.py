@@ -17,6 +17,7 @@ into a :class:`StopRequest` its loop checks instead, so that no write is cut in 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 from contextlib import contextmanager
@@ -68,8 +69,17 @@ def zenoh_config(net: NetworkConfig) -> zenoh.Config:
     return cfg
 
 
+#: Zenoh's runtimes (rx, tx, acc, net, app: five thread pools by default) handed over to one
+#: worker thread. On a 2-core machine it cut the floor's CPU per tick by about 16 %
+#: (``zennet bench emulation``'s floor row; docs/benchmarks.md). A ``ZENOH_RUNTIME`` already in
+#: the environment is left as it is. It is read once, when a process opens its first session.
+ONE_RUNTIME_THREAD = ("(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), "
+                      "app: (worker_threads: 1))")
+
+
 @contextmanager
 def open_session(net: NetworkConfig) -> Iterator[zenoh.Session]:
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_RUNTIME_THREAD)
     session = zenoh.open(zenoh_config(net))
     try:
         yield session
