@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from zennet import jsonbytes
 
@@ -50,8 +50,10 @@ class CodecError(ValueError):
         self.kind = kind
 
 
-@dataclass(frozen=True)
-class Sample:
+class Sample(NamedTuple):
+    """One output sample (a named tuple: made on every tick of every agent, it is the cheapest
+    immutable record Python has)."""
+
     run: str
     sender: int
     seq: int
@@ -95,7 +97,7 @@ def decode(data: bytes, run: str | None = None, dim: int | None = None) -> Sampl
         raise CodecError("malformed", "not a JSON object")
     if doc.get("v") != VERSION:
         raise CodecError("schema", f"version {doc.get('v')!r}, expected {VERSION}")
-    if set(doc) != KEYS:
+    if doc.keys() != KEYS:
         raise CodecError("schema", f"keys {sorted(set(doc) ^ KEYS)} differ from the schema")
     if not isinstance(doc["run"], str):
         raise CodecError("schema", "run must be a string")
@@ -106,6 +108,15 @@ def decode(data: bytes, run: str | None = None, dim: int | None = None) -> Sampl
         raise CodecError("schema", "y must be a list of at most MAX_PAYLOAD numbers")
     if dim is not None and len(y) != dim:
         raise CodecError("schema", f"payload has {len(y)} entries, expected {dim}")
+    return Sample(doc["run"], _int(doc, "sender"), _int(doc, "seq"), _num(doc, "t"), _int(doc, "tick"),
+                  _payload(y), _num(doc, "sent"))
+
+
+def _payload(y: list) -> tuple[float, ...]:
+    """The payload as floats. Fast path: all floats with a finite sum (so each is finite); else
+    entry by entry, which also says which rule an entry breaks."""
+    if all(type(v) is float for v in y) and math.isfinite(sum(y)):
+        return tuple(y)
     values = []
     for v in y:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -113,5 +124,4 @@ def decode(data: bytes, run: str | None = None, dim: int | None = None) -> Sampl
         if not math.isfinite(v):
             raise CodecError("nonfinite", "payload entry is not finite")
         values.append(float(v))
-    return Sample(doc["run"], _int(doc, "sender"), _int(doc, "seq"), _num(doc, "t"), _int(doc, "tick"),
-                  tuple(values), _num(doc, "sent"))
+    return tuple(values)

@@ -9,7 +9,8 @@ is only ever used once its scheduled time has come, never earlier than its targe
 Events, all counted in :attr:`DelayLine.counters`:
 - ``late``: a sample arrived after the time it was due: its latency exceeded the target delay, or
   a read already needed it (a hold read at a delayed time at or after its sample time; a linear
-  read that found no later sample and held); until it came, an older sample was used;
+  read that found no later sample and held); until it came, an older sample was used. A
+  ``polled`` line (an agent's) counts the second kind only;
 - ``lost``: dropped by the injected, seeded ``loss`` probability;
 - ``out_of_order``: a sequence number or sample time that does not increase (duplicates, rollbacks);
 - ``future``: a sample time more than ``MAX_FUTURE`` ahead of its receive time, rejected (a
@@ -23,9 +24,8 @@ Events, all counted in :attr:`DelayLine.counters`:
 from __future__ import annotations
 
 import bisect
-from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -37,10 +37,13 @@ MAX_FUTURE = 1.0
 #: sample times and t - tau are sums of float periods: a sample due exactly at t - tau may compare
 #: a few ulps late. Times this close count as equal (1 ns; nothing is used more than 1 ns early).
 TIME_EPS = 1e-9
+#: discarded samples are dropped from the lists' heads once there are more than this many
+COMPACT_AT = 1024
 
 
-@dataclass(frozen=True)
-class Used:
+class Used(NamedTuple):
+    """What one read gives (a named tuple: several are made on every tick)."""
+
     value: tuple[float, ...] | None  # None: nothing usable (no sample yet, or a dropped stale link)
     sample: Sample | None  # the sample used (for "linear": the earlier of the two)
     age: float | None  # t - (sample time actually used)
@@ -57,6 +60,10 @@ class DelayLine:
     capacity: int = 4096
     loss: float = 0.0
     seed: int = 0
+    #: the reader takes samples in just before each read (an agent's tick): a receive time is
+    #: then a read's time, up to a period after the arrival, and a sample is late only when an
+    #: earlier read needed it (the latency rule would count the ones first needed right then)
+    polled: bool = False
     counters: dict = field(default_factory=lambda: {"received": 0, "late": 0, "lost": 0,
                                                      "out_of_order": 0, "future": 0, "ahead": 0, "stale": 0})
 
@@ -66,8 +73,11 @@ class DelayLine:
         if not 0 <= self.loss < 1:
             raise ValueError("loss must be a probability in [0, 1)")
         self._rng = np.random.default_rng(self.seed)
-        self._times: deque[float] = deque()
-        self._samples: deque[Sample] = deque()
+        # lists, read from _start on: bisect and indexing in C (a deque's middle is a walk, and an
+        # agent's own history, read at every link's delay, is never pruned); compacted now and then
+        self._times: list[float] = []
+        self._samples: list[Sample] = []
+        self._start = 0
         self._last_seq = -1
         self._last_recv: float | None = None
         self._max_theta = -np.inf  # the latest delayed time read so far
@@ -91,14 +101,25 @@ class DelayLine:
         self.counters["received"] += 1
         needed = sample.t <= self._max_theta + TIME_EPS or self._held
         self._held = False
-        if needed or recv_time - sample.t > self.delay(recv_time):
+        if needed or (not self.polled and recv_time - sample.t > self.delay(recv_time)):
             self.counters["late"] += 1
         self._times.append(sample.t)
         self._samples.append(sample)
-        while len(self._samples) > self.capacity:
-            self._times.popleft()
-            self._samples.popleft()
+        excess = len(self._times) - self._start - self.capacity
+        if excess > 0:
+            self._discard_to(self._start + excess)
         return True
+
+    def _discard_to(self, start: int) -> int:
+        """Discard the samples before index ``start``; returns the shift of the indices (non-zero
+        when the lists were compacted)."""
+        if start > COMPACT_AT and 2 * start > len(self._times):
+            del self._times[:start]
+            del self._samples[:start]
+            self._start = 0
+            return start
+        self._start = start
+        return 0
 
     def value_at(self, t: float, tau: float | None = None, prune: bool = True) -> Used:
         """The output at t - tau (tau = the line's own schedule unless given). With ``prune`` the
@@ -112,14 +133,11 @@ class DelayLine:
                 return Used(None, None, None, tau, True)
         theta = t - tau
         self._max_theta = max(self._max_theta, theta)
-        k = bisect.bisect_right(self._times, theta + TIME_EPS) - 1
-        if k < 0:
+        k = bisect.bisect_right(self._times, theta + TIME_EPS, self._start) - 1
+        if k < self._start:
             return Used(None, None, None, tau, stale)
-        if prune:
-            for _ in range(k - 1):
-                self._times.popleft()
-                self._samples.popleft()
-            k = min(k, 1)
+        if prune and k - 1 > self._start:  # keep the one before the sample used
+            k -= self._discard_to(k - 1)
         s = self._samples[k]
         if self.interpolate and k + 1 < len(self._samples) and theta > s.t + TIME_EPS:
             nxt = self._samples[k + 1]
@@ -129,6 +147,10 @@ class DelayLine:
         if self.interpolate and theta > s.t + TIME_EPS:
             self._held = True  # linear wanted the next sample, which has not come
         return Used(s.y, s, t - s.t, tau, stale)
+
+    def __len__(self) -> int:
+        """The samples kept (at most ``capacity``)."""
+        return len(self._times) - self._start
 
     @property
     def last_receive_time(self) -> float | None:

@@ -1,7 +1,7 @@
 """The receiving half of a link set: decode, count drops by cause, route into delay lines.
 
-Used as the Zenoh subscriber callback of every process that reads neighbours (agents, probes).
-It never raises into Zenoh's thread: every rejected message is counted in :attr:`drops`.
+Agents poll it at every tick (:meth:`Receiver.drain`); probes use it as their Zenoh subscriber
+callback. It never raises: every rejected message is counted in :attr:`drops`.
 """
 
 from __future__ import annotations
@@ -15,10 +15,15 @@ from zennet.delay_line import DelayLine
 
 
 class Receiver:
+    """Routes samples into the delay lines: as a Zenoh callback (``__call__``, any thread: it takes
+    :attr:`lock`), or polled (:meth:`drain`, from the reading thread itself, which then needs no
+    lock and no Python code runs on Zenoh's threads)."""
+
     def __init__(self, run_id: str, lines: dict[int, DelayLine], now: Callable[[], float | None],
                  dim: int | None = None, on_accept: Callable[[Sample, float], None] | None = None) -> None:
         self.run_id, self.lines, self.now, self.dim = run_id, lines, now, dim
         self.on_accept = on_accept
+        self._keys = {j: keys.output(run_id, j) for j in lines}  # the key each sender must publish on
         self.lock = threading.Lock()  # also guards the delay lines against the reading thread
         self.drops: dict[str, int] = {}
 
@@ -26,23 +31,43 @@ class Receiver:
         with self.lock:
             self.drops[kind] = self.drops.get(kind, 0) + 1
 
+    def _decode(self, data: bytes) -> Sample | None:
+        try:
+            return codec.decode(data, run=self.run_id, dim=self.dim)
+        except codec.CodecError as exc:
+            self._drop(exc.kind)
+            return None
+
     def __call__(self, zsample) -> None:
         now = self.now()
         if now is None:  # before the run clock exists
             self._drop("before_start")
             return
-        try:
-            s = codec.decode(zsample.payload.to_bytes(), run=self.run_id, dim=self.dim)
-        except codec.CodecError as exc:
-            self._drop(exc.kind)
+        s = self._decode(zsample.payload.to_bytes())
+        if s is None:
             return
         line = self.lines.get(s.sender)
         if line is None:
             self._drop("wrong_sender")
             return
-        if str(zsample.key_expr) != keys.output(self.run_id, s.sender):
+        if str(zsample.key_expr) != self._keys[s.sender]:
             self._drop("wrong_key")  # a sample claiming another sender than its key
             return
         with self.lock:
             if line.push(s, now) and self.on_accept is not None:
                 self.on_accept(s, now)
+
+    def drain(self, subscribers: dict[int, object]) -> None:
+        """Take in what each FIFO subscriber holds (sender j -> the subscriber of j's key alone),
+        stamped with the time of the drain: the reader polls just before it reads."""
+        now = self.now()
+        for j, sub in subscribers.items():
+            while (zsample := sub.try_recv()) is not None:
+                s = self._decode(zsample.payload.to_bytes())
+                if s is None:
+                    continue
+                if s.sender != j:
+                    self._drop("wrong_key")  # a sample claiming another sender than its key
+                    continue
+                if self.lines[j].push(s, now) and self.on_accept is not None:
+                    self.on_accept(s, now)
