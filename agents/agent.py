@@ -34,15 +34,17 @@ import json
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import zenoh
 
 from agents.designs import load_design
 from agents.launch import StartSignal, load_run_scenario
 from agents.memory import MemoryMonitor
-from agents.recording import McapRecorder, segment_name
+from agents.recording import AGENT_HOLD_BYTES, McapRecorder, segment_name, tick_doc, tick_topic
 from agents.simulate import link_delays
 from designer import graphs
 from designer.discretize import ZohPlant
@@ -53,6 +55,10 @@ from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
 from zennet.session import (StopRequest, add_port_arguments, declare_reliable_publisher, install_signal_handlers,
                             open_session)
+
+
+#: samples each neighbour's subscriber keeps until the tick takes them in (20 s at 200 Hz)
+RING = 4096
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -111,28 +117,33 @@ class Agent:
         return (sum(line.counters["late"] for line in self.lines.values()),
                 sum(line.counters["lost"] for line in self.lines.values()))
 
-    def control(self, t: float) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-        """(u, z, the samples used) at t from the delay lines; the caller holds the receiver's lock."""
-        i, used = self.i, []
-        z = np.zeros(self.c.shape[0])
+    def control(self, t: float) -> tuple[np.ndarray, list[float], list[tuple]]:
+        """(u, z, the samples used as (sender, :class:`Used`, role)) at t from the delay lines.
+        z is summed in Python floats, term by term as numpy would (the same doubles), and the own
+        history is read once per distinct delay: the tick runs in a cold cache, where each numpy
+        call on a 4-vector costs microseconds."""
+        i, used, own = self.i, [], {}
+        z = [0.0] * self.c.shape[0]
         for j, line in self.lines.items():
             uj = _or_history(line.value_at(t), t, self.y_hist[j])
-            # own output at the same delayed time as the neighbour's: z_i of (3.56)
-            mine = _or_history(self.own_line.value_at(t, tau=uj.target, prune=False), t, self.y_hist[i])
+            mine = own.get(uj.target)
+            if mine is None:  # own output at the same delayed time as the neighbour's: z_i of (3.56)
+                mine = own[uj.target] = _or_history(self.own_line.value_at(t, tau=uj.target, prune=False), t,
+                                                    self.y_hist[i])
             if uj.value is not None and mine.value is not None:
-                z += np.subtract(mine.value, uj.value)
+                z = [acc + (m - v) for acc, m, v in zip(z, mine.value, uj.value)]
             else:  # no usable sample (a dropped stale link, nothing arrived): the term is left out
                 self.missing[j] += 1
             for who, got in ((j, uj), (i, mine)):
                 if got.value is not None:
-                    used.append(_used_record(who, got, t, j))
+                    used.append((who, got, j))
         own_d = None
         if self.law.uses_own:
             got = _or_history(self.own_line.value_at(t, prune=False), t, self.y_hist[i])
             if got.value is not None:
-                used.append(_used_record(i, got, t, "own"))
+                used.append((i, got, "own"))
                 own_d = np.asarray(got.value)
-        self.u = self.law.input(self.x, z, own_d, self.offset)
+        self.u = self.law.input(self.x, np.array(z), own_d, self.offset)
         return self.u, z, used
 
 
@@ -163,6 +174,7 @@ def build_agent(rundir: Path, i: int, run: str, delay_offset: float = 0.0):
         if delay_offset:  # fault injection: a systematic error on every link's target delay
             delay = _Shifted(delay, delay_offset)
         return DelayLine(delay, interpolate=d.interpolation == "linear", stale_after=d.stale_after or 10 * period,
+                         polled=True,
                          stale_policy=d.stale_policy, loss=d.loss if j != i else 0.0,
                          seed=scenario.run.seed * 7919 + i * 101 + j)
 
@@ -204,11 +216,11 @@ def main(argv=None) -> int:
             stop = StopRequest().install()
             recorder = McapRecorder(rundir / segment_name(i, args.segment, "mcap"), "live", run, [i],
                                     scenario.source, design.document,
-                                    clock="run clock: seconds since t0 on CLOCK_MONOTONIC")
+                                    clock="run clock: seconds since t0 on CLOCK_MONOTONIC", hold_bytes=AGENT_HOLD_BYTES)
             _warm_up(agent, 1.0 / scenario.run.rate_hz, run)
             clock_box.append(clock)
             cpu0 = time.process_time()  # the run's CPU, from t0 on
-            _loop(agent, scenario, clock, k_first, declared, receiver.lock, recorder, signal, stop, stats,
+            _loop(agent, scenario, clock, k_first, declared, receiver, recorder, signal, stop, stats,
                   _stall(args.stall))
         finally:
             stats["cpu_seconds"] = None if cpu0 is None else time.process_time() - cpu0
@@ -224,13 +236,17 @@ class _Declared:
 
     def __init__(self, session, run: str, i: int, signal: StartSignal, receiver: Receiver, neighbours: list[int]):
         self.start = signal.declare(session, run)
-        self.subs = [session.declare_subscriber(keys.output(run, j), receiver) for j in neighbours]
+        # polled at every tick (Receiver.drain): no Python runs on Zenoh's thread, nothing to lock.
+        # A ring keeps the newest RING samples if the agent stops reading (a stall, the wait to
+        # rejoin): a full FIFO would block Zenoh's one thread, and with it the agent's own queries.
+        self.subs = {j: session.declare_subscriber(keys.output(run, j), zenoh.handlers.RingChannel(RING))
+                     for j in neighbours}
         self.pub = declare_reliable_publisher(session, keys.output(run, i))
         self.tele = session.declare_publisher(keys.telemetry(run, i))
         self.token = None
 
     def undeclare(self) -> None:
-        for entity in [*self.subs, *self.start, self.pub, self.tele] + ([self.token] if self.token else []):
+        for entity in [*self.subs.values(), *self.start, self.pub, self.tele] + ([self.token] if self.token else []):
             entity.undeclare()
 
 
@@ -253,10 +269,11 @@ def _join(session, args, signal: StartSignal, declared: _Declared, stats: dict) 
     return RunClock(t0=signal.t0, offset=args.clock_skew + est.offset)
 
 
-def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Declared, lock, recorder,
-          signal: StartSignal, stop: StopRequest, stats: dict, stall) -> None:
-    """The ticks from k_first to the end of the run, or until asked to stop."""
-    rate, i = scenario.run.rate_hz, agent.i
+def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Declared, receiver: Receiver,
+          recorder: McapRecorder, signal: StartSignal, stop: StopRequest, stats: dict, stall) -> None:
+    """The ticks from k_first to the end of the run, or until asked to stop. The tick's record is
+    made when its batch is written (:meth:`McapFile.flush`), in a warm cache."""
+    rate, i, topic = scenario.run.rate_hz, agent.i, tick_topic(agent.i)
     period, phase = 1.0 / rate, scenario.run.phase(i, scenario.graph.n)
     wall = scenario.run.clock == "wall"
     every, pos = telemetry_every(rate), list(scenario.agent.positions)
@@ -282,12 +299,12 @@ def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Decl
         t = wake if wall and k > k_first else deadline
         sample = agent.advance(k, t, clock.now)
         declared.pub.put(codec.encode(sample))
-        with lock:
-            u, z, used = agent.control(t)
+        receiver.drain(declared.subs)
+        u, z, used = agent.control(t)
         late_samples, lost = agent.sample_counts()
         try:
-            recorder.tick(i, k, t, agent.x, u, z, used, timing={"deadline": deadline, "wake": wake, "late": bool(late),
-                                                                "late_samples": late_samples, "lost_samples": lost})
+            recorder.write(topic, partial(_tick_doc, i, k, t, agent.x, u, z, used,
+                                          (deadline, wake, late, late_samples, lost)), t, sequence=k)
         except OSError as exc:  # a full disk: stop; what is on disk stays readable (recovery)
             stats["stopped"] = f"recording failed: {exc.strerror or exc}"
             print(f"agent {i}: cannot write {recorder.path.name} ({exc.strerror or exc}); stopping at tick {k}",
@@ -295,8 +312,8 @@ def _loop(agent: Agent, scenario, clock: RunClock, k_first: int, declared: _Decl
             break
         stats["ticks"] += 1
         if k % every == 0:
-            ages = {str(e["sender"]): e["age"] for e in used if e["sender"] != i}
-            stale = [e["sender"] for e in used if e["stale"] and e["sender"] != i]
+            ages = {str(who): got.age for who, got, _ in used if who != i}
+            stale = [who for who, got, _ in used if got.stale and who != i]
             declared.tele.put(jsonbytes.dumps({"agent": i, "k": k, "t": t, "p": agent.x[pos].tolist(),
                                                "u": u.tolist(), "ages": ages, "late_ticks": stats["late_ticks"],
                                                "late": late_samples, "lost": lost, "stale": stale}))
@@ -383,12 +400,20 @@ def _or_history(got: Used, t: float, y0: tuple[float, ...]) -> Used:
     return got
 
 
+def _tick_doc(i: int, k: int, t: float, x, u, z, used: list[tuple], timing: tuple) -> dict:
+    """The ``/agent/<i>/tick`` message of one tick (:func:`agents.recording.tick_doc`)."""
+    deadline, wake, late, late_samples, lost = timing
+    return tick_doc(i, k, t, x, u, z, [_used_record(who, got, t, role) for who, got, role in used],
+                    {"deadline": deadline, "wake": wake, "late": bool(late), "late_samples": late_samples,
+                     "lost_samples": lost})
+
+
 def _used_record(sender: int, got: Used, t: float, role) -> dict:
     """One entry of the tick's ``used`` list (seq null: the initial-state history)."""
     s = got.sample
     return {"sender": sender, "seq": None if s is None else s.seq,
             "sample_time": (t - got.target) if s is None else s.t, "age": got.age, "target": got.target,
-            "value": list(got.value), "stale": bool(got.stale), "for": role}
+            "value": got.value, "stale": bool(got.stale), "for": role}
 
 
 if __name__ == "__main__":

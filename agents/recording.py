@@ -26,7 +26,7 @@ import heapq
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 from mcap.reader import make_reader
@@ -43,6 +43,9 @@ CHUNK_SIZE = 64 * 1024
 #: 8-fold. A killed recorder loses at most its last chunk, about 1.5 s of wire samples at that rate
 #: (the agents' own files are the run's record; the report counts what the wire log misses).
 WIRE_CHUNK_SIZE = 512 * 1024
+#: a live agent writes its ticks in batches of about this many bytes, in chunks this much smaller:
+#: a killed agent still loses at most CHUNK_SIZE of ticks
+AGENT_HOLD_BYTES = 8 * 1024
 
 _VECTOR = {"type": "array", "items": {"type": "number"}}
 _SAMPLE = {
@@ -100,13 +103,17 @@ EVENTS_TOPIC = "/events"
 class McapFile:
     """One layout-1 file: the ``zennet.run`` metadata first, then JSON messages on registered
     topics. Schemas and channels are registered up front, chunks are small (a killed writer loses
-    at most the last one); use as a context manager so the file is always finished."""
+    at most the last one); use as a context manager so the file is always finished. With
+    ``hold_bytes`` messages are written in batches of about that many bytes, so a killed writer
+    loses the open chunk and the batch: ``chunk_size + hold_bytes`` at most."""
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
                  topics: dict[str, str], scenario: str = "", design: dict | None = None,
                  versions: dict | None = None, clock: str = "simulation time, seconds from t = 0",
-                 chunk_size: int = CHUNK_SIZE) -> None:
+                 chunk_size: int = CHUNK_SIZE, hold_bytes: int = 0) -> None:
         self.path = Path(path)
+        self._held: list[tuple] = []  # messages not yet handed to the writer (``hold_bytes``)
+        self._hold_bytes, self._batch = hold_bytes, 1
         self._stream = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self.chunk_index = pack_chunk_indexes(self._writer)  # ~80 bytes per chunk, not ~0.5 KiB
@@ -128,22 +135,41 @@ class McapFile:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def write(self, topic: str, doc: dict, t: float, sequence: int = 0, publish_t: float | None = None) -> None:
+    def write(self, topic: str, doc: dict | Callable[[], dict], t: float, sequence: int = 0,
+              publish_t: float | None = None) -> None:
         """One JSON message; log time t (run clock, s), publish time ``publish_t`` (default t).
+        ``doc`` may be a function that makes the message, called when its batch is written.
         MCAP times are unsigned: a time before t0 (a sample the recorder receives a few µs before
         its own clock reaches t0, within the clock estimate's error) is logged at 0; the message
         keeps the real value. Once a crash in the middle of a message (a negative time) left the
         chunk unfinishable: the recorder exited and the run's whole wire log was lost."""
         ns = max(0, int(round(t * 1e9)))
         pub = ns if publish_t is None else max(0, int(round(publish_t * 1e9)))
-        self._writer.add_message(self._channel[topic], log_time=ns, publish_time=pub, sequence=sequence,
-                                 data=jsonbytes.dumps(doc))
+        self._held.append((self._channel[topic], ns, pub, sequence, doc))
+        if len(self._held) >= self._batch:
+            self.flush()
+
+    def flush(self) -> None:
+        """Encode and hand the held messages to the writer, in one go: a live agent's tick costs
+        several times more in a cold cache, a few ms after the last, than in a loop. The next batch
+        holds about ``hold_bytes`` of messages the size of these (doc must not change until then)."""
+        held, self._held = self._held, []
+        size = 0
+        for channel, ns, pub, sequence, doc in held:
+            data = jsonbytes.dumps(doc() if callable(doc) else doc)
+            size += len(data)
+            self._writer.add_message(channel, log_time=ns, publish_time=pub, sequence=sequence, data=data)
+        if self._hold_bytes and held:
+            self._batch = max(1, self._hold_bytes * len(held) // max(size, 1))
 
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self._writer.finish()
-            self._stream.close()
+            try:
+                self.flush()
+            finally:
+                self._writer.finish()
+                self._stream.close()
 
 
 def _versions() -> dict:
@@ -163,19 +189,25 @@ class McapRecorder(McapFile):
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
                  scenario: str = "", design: dict | None = None, versions: dict | None = None,
-                 clock: str = "simulation time, seconds from t = 0") -> None:
+                 clock: str = "simulation time, seconds from t = 0", hold_bytes: int = 0) -> None:
         agents = list(agents)
         super().__init__(path, kind, run_id, agents, {tick_topic(i): "zennet.AgentTick" for i in agents},
-                         scenario, design, versions, clock)
+                         scenario, design, versions, clock, chunk_size=CHUNK_SIZE - hold_bytes,
+                         hold_bytes=hold_bytes)
 
     def tick(self, agent: int, tick: int, t: float, x, u, z, used: list[dict],
              timing: dict | None = None) -> None:
         """One control tick of one agent (x, u, z as sequences of floats)."""
-        doc = {"v": LAYOUT_VERSION, "agent": agent, "tick": tick, "t": t, "x": _floats(x), "u": _floats(u),
-               "z": _floats(z), "used": used}
-        if timing is not None:
-            doc["timing"] = timing
-        self.write(tick_topic(agent), doc, t, sequence=tick)
+        self.write(tick_topic(agent), tick_doc(agent, tick, t, x, u, z, used, timing), t, sequence=tick)
+
+
+def tick_doc(agent: int, tick: int, t: float, x, u, z, used: list[dict], timing: dict | None = None) -> dict:
+    """The ``zennet.AgentTick`` message of one tick (x, u, z as sequences of floats)."""
+    doc = {"v": LAYOUT_VERSION, "agent": agent, "tick": tick, "t": t, "x": _floats(x), "u": _floats(u),
+           "z": _floats(z), "used": used}
+    if timing is not None:
+        doc["timing"] = timing
+    return doc
 
 
 @dataclass(frozen=True)

@@ -26,10 +26,14 @@ class ZohPlant:
     def __init__(self, a: np.ndarray, b: np.ndarray) -> None:
         self.a, self.b = np.asarray(a, float), np.asarray(b, float)
         self._cached = lru_cache(maxsize=64)(self._zoh)
+        self._last: tuple[int, tuple[np.ndarray, np.ndarray]] | None = None  # the step just taken
 
     def _zoh(self, dt_ns: int) -> tuple[np.ndarray, np.ndarray]:
         return zoh(self.a, self.b, dt_ns * 1e-9)
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        phi, gamma = self._cached(int(round(dt * 1e9)))
+        ns = int(round(dt * 1e9))
+        if self._last is None or self._last[0] != ns:  # a live loop takes the same step tick after tick
+            self._last = (ns, self._cached(ns))
+        phi, gamma = self._last[1]
         return phi @ x + gamma @ u
