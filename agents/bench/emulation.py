@@ -60,6 +60,7 @@ def bench_emulation(quick: bool, say) -> dict:
 
     duration = 5.0 if quick else 10.0
     sizes = (5, 10, 20) if quick else (5, 10, 15, 20, 30, 40, 60)
+    always = sizes[:2]  # measured whatever the late ticks: the ratios at N = 5 and 10 are compared
     say(f"machine: {machine()}")
     say(f"live thesis ring, {duration:g} s per row, late tick = woke > T/2 after its deadline, limit "
         f"{100 * LATE_LIMIT:g} %:")
@@ -74,9 +75,11 @@ def bench_emulation(quick: bool, say) -> dict:
                     f"(late {100 * floor['late_ticks'] / floor['ticks']:.2f} %)")
                 row = emulation_row(n, rate, duration, Path(tmp), say, floor["cpu_per_tick_ms"])
                 rows.append(row)
-                if row["late_fraction"] > LATE_LIMIT or not row["verified"]:
+                on_time = row["late_fraction"] <= LATE_LIMIT and row["verified"]
+                if on_time and largest[f"{rate:g}"] == (sizes[sizes.index(n) - 1] if n != sizes[0] else None):
+                    largest[f"{rate:g}"] = n
+                if not on_time and n >= always[-1]:
                     break
-                largest[f"{rate:g}"] = n
     for rate, n in largest.items():
         say(f"largest N with < {100 * LATE_LIMIT:g} % late ticks at {rate} Hz: {n}"
             + (" (the largest size tried)" if n == sizes[-1] else ""))
