@@ -59,10 +59,12 @@ class Receiver:
 
     def drain(self, subscribers: dict[int, object]) -> None:
         """Take in what each FIFO subscriber holds (sender j -> the subscriber of j's key alone),
-        stamped with the time of the drain: the reader polls just before it reads."""
-        now = self.now()
+        each stamped with the time it is taken in: the reader polls just before it reads. (One
+        stamp for the whole drain would date a sample that arrives during it before its own
+        sample time, and count it ``ahead``.)"""
         for j, sub in subscribers.items():
             while (zsample := sub.try_recv()) is not None:
+                now = self.now()
                 s = self._decode(zsample.payload.to_bytes())
                 if s is None:
                     continue
