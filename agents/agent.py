@@ -409,11 +409,15 @@ def _tick_doc(i: int, k: int, t: float, x, u, z, used: list[tuple], timing: tupl
 
 
 def _used_record(sender: int, got: Used, t: float, role) -> dict:
-    """One entry of the tick's ``used`` list (seq null: the initial-state history)."""
+    """One entry of the tick's ``used`` list (seq null: the initial-state history; an interpolated
+    read also names its later sample)."""
     s = got.sample
-    return {"sender": sender, "seq": None if s is None else s.seq,
-            "sample_time": (t - got.target) if s is None else s.t, "age": got.age, "target": got.target,
-            "value": got.value, "stale": bool(got.stale), "for": role}
+    doc = {"sender": sender, "seq": None if s is None else s.seq,
+           "sample_time": (t - got.target) if s is None else s.t, "age": got.age, "target": got.target,
+           "value": got.value, "stale": bool(got.stale), "for": role}
+    if got.later is not None:  # interpolated ("linear"): the later sample, for verification
+        doc["later_seq"], doc["later_time"] = got.later.seq, got.later.t
+    return doc
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ Layout version 1 (JSON messages described by JSON Schema, readable by Foxglove a
 - per agent i, topic ``/agent/<i>/tick`` (schema ``zennet.AgentTick``), one message per tick:
   tick index, time t on the run clock, state x, input u, relative information z, ``used``: for
   each neighbour j the sample used (sender, seq - null for the offline simulator, which
-  interpolates - sample_time, age = t - sample_time, target = the scheduled delay), and for live
+  interpolates - sample_time, age = t - sample_time, target = the scheduled delay; a live read
+  that interpolated, ``interpolation = "linear"``, also ``later_seq`` and ``later_time``, the
+  later sample, and has age = target), and for live
   runs ``timing`` (deadline, wake, late, and the agent's late and lost samples so far).
 - ``wire.mcap`` (the recorder's view of a live run): topic ``/wire/agent/<j>/y`` (schema
   ``zennet.WireSample``), every output sample as received, with its payload (the exact bytes sent,
@@ -17,7 +19,8 @@ Layout version 1 (JSON messages described by JSON Schema, readable by Foxglove a
 
 Log and publish times are the run clock in nanoseconds (t = 0 at the start barrier). Chunks are
 small (64 KiB) and schemas are registered before the first message, so a killed writer loses at
-most the last chunk.
+most the last chunk. An agent's writer holds a few KiB of messages and encodes them at once, in a
+chunk made smaller by as much, so what it can lose stays one chunk's worth.
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ _SAMPLE = {
     "type": "object",
     "properties": {"sender": {"type": "integer"}, "seq": {"type": ["integer", "null"]},
                    "sample_time": {"type": "number"}, "age": {"type": "number"},
-                   "target": {"type": "number"}},
+                   "target": {"type": "number"},
+                   "later_seq": {"type": "integer"}, "later_time": {"type": "number"}},
     "required": ["sender", "seq", "sample_time", "age", "target"],
 }
 SCHEMAS = {

@@ -5,13 +5,15 @@ Checks (all must hold for ``verified``):
    u_k (max |du| at float round-off);
 2. plant: re-integrating each plant (ZOH over the logged step) from the logged inputs reproduces
    the logged states;
-3. causality: no sample was used earlier than its target delay (age >= target); the applied
-   delay error |age - target| is reported (p50/p99/max) with the late and stale counts;
-4. integrity: every sample used exists in its sender's own log with the same sample time and value,
-   and in the wire log (wire.mcap) with the same payload; samples the receivers never got (lost)
+3. causality: no sample was used earlier than its target delay (age >= target); a linear read's
+   two samples bracket t - target. The applied delay error |age - target| is reported
+   (p50/p99/max) with the late and stale counts;
+4. integrity: every sample used exists in its sender's own log with the same sample time and value
+   (a linear read: both samples, and the value on the line between them at t - target), and in the
+   wire log (wire.mcap) with the same payload; samples the receivers never got (lost)
    are counted. One exception, reported and not held against it: a sample a killed sender
    published as it died can reach a neighbour and neither the recorder nor the sender's own file
-   (SIGKILL between its sends; seen in CI). Such a sample is after every record of its sender's
+   (SIGKILL between its sends). Such a sample is after every record of its sender's
    dying process, before that process's "lost" event; ``losses`` counts it as
    ``samples_used_but_in_no_log``;
 5. fidelity: against the exact model of the loop the agents run (the reference for a live run,
@@ -203,10 +205,6 @@ class _Run:
     def n(self) -> int:
         return self.scenario.graph.n
 
-    @property
-    def interpolated(self) -> bool:
-        return self.scenario.delay.interpolation == "linear"
-
 
 @dataclass
 class _Tally:
@@ -254,17 +252,22 @@ def _check_delays(run: _Run, tally: _Tally, i: int, log: dict, used: list[list[d
             if margin is not None and s["target"] > margin:
                 tally.beyond_t.add(round(float(t[k]), 9))
                 tally.beyond_max = max(tally.beyond_max or 0.0, s["target"])
-            tally.early += s["age"] < s["target"] - ROUND_OFF
+            if "later_seq" in s:  # interpolated: the two samples must bracket t - target
+                theta = float(t[k]) - s["target"]
+                tally.early += not (s["sample_time"] <= theta + ROUND_OFF <= s["later_time"] + 2 * ROUND_OFF
+                                    and s["sample_time"] < s["later_time"])
+            else:
+                tally.early += s["age"] < s["target"] - ROUND_OFF
             if s.get("stale"):
                 tally.stale += 1
                 tally.stale_by_sender[s["sender"]] = tally.stale_by_sender.get(s["sender"], 0) + 1
 
 
-def _check_integrity(run: _Run, tally: _Tally, i: int, used: list[list[dict]]) -> None:
+def _check_integrity(run: _Run, tally: _Tally, i: int, times: np.ndarray, used: list[list[dict]]) -> None:
     """4. integrity: every sample used is in its sender's own log (same time, same value held) and
     in the wire log (same payload); the initial-state history is the scenario's x(0)."""
     c, logs, wire = run.scenario.agent.C, run.logs, run.wire
-    for samples in used:
+    for t, samples in zip(times, used):
         for s in samples:
             if s["seq"] is None:  # the initial-state history x(theta) = x(0), theta < 0
                 tally.integrity_bad += not (s["sample_time"] < 0 and np.array_equal(
@@ -275,13 +278,26 @@ def _check_integrity(run: _Run, tally: _Tally, i: int, used: list[list[dict]]) -
             in_sender = row is not None
             if in_sender:
                 ok = sender["t"][row] == s["sample_time"]
-                if ok and not run.interpolated:  # held samples are used as sent, bit for bit
+                if ok and "later_seq" in s:
+                    ok = _interpolation_holds(c, sender, row, s, float(t) - s["target"])
+                elif ok:  # held samples are used as sent, bit for bit
                     ok = np.array_equal(c @ sender["x"][row], np.asarray(s["value"]))
                 tally.integrity_bad += not ok
             if s["sender"] != i and wire is not None:
                 _check_on_wire(run, tally, s, sender, in_sender)
             elif not in_sender:
                 tally.integrity_bad += 1
+
+
+def _interpolation_holds(c: np.ndarray, sender: dict, row: int, s: dict, theta: float) -> bool:
+    """An interpolated read: its later sample is in the sender's log too, and the value used is
+    the line between the two logged outputs at theta = t - target (to round-off)."""
+    later = sender["row"].get(s["later_seq"])
+    if later is None or sender["t"][later] != s["later_time"]:
+        return False
+    a, b = c @ sender["x"][row], c @ sender["x"][later]
+    w = (theta - s["sample_time"]) / (s["later_time"] - s["sample_time"])
+    return bool(np.allclose(np.asarray(s["value"]), a + w * (b - a), rtol=1e-12, atol=1e-12))
 
 
 def _check_on_wire(run: _Run, tally: _Tally, s: dict, sender: dict | None, in_sender: bool) -> None:
@@ -293,8 +309,11 @@ def _check_on_wire(run: _Run, tally: _Tally, s: dict, sender: dict | None, in_se
     elif w is None:
         tally.not_in_wire += 1
     else:
+        interpolated = "later_seq" in s  # its value is checked against the sender's log
         tally.integrity_bad += not wire.ok[j][w] or wire.t[j][w] != s["sample_time"] or (
-            not run.interpolated and not np.array_equal(wire.y[j][w], s["value"]))
+            not interpolated and not np.array_equal(wire.y[j][w], s["value"]))
+        if interpolated and wire.find(j, s["later_seq"]) is None:
+            tally.not_in_wire += 1
         if not in_sender:  # the sender's log lost it (killed writer); the wire kept it
             tally.wire_only.setdefault(j, set()).add(seq)
 
@@ -429,7 +448,7 @@ def verify(rundir: Path) -> dict:
     for i, log in run.logs.items():
         used = _used(rundir, i, len(log["t"]))
         _check_delays(run, tally, i, log, used)
-        _check_integrity(run, tally, i, used)
+        _check_integrity(run, tally, i, log["t"], used)
         _check_law(run, tally, i, log, used)
         _check_plant(run, tally, i, log)
     counters = {i: c for i in range(run.n) if (c := _counters(rundir, i)) is not None}

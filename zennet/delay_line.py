@@ -49,6 +49,7 @@ class Used(NamedTuple):
     age: float | None  # t - (sample time actually used)
     target: float  # tau(t)
     stale: bool
+    later: Sample | None = None  # "linear": the later of the two samples interpolated
 
 
 @dataclass
@@ -143,7 +144,7 @@ class DelayLine:
             nxt = self._samples[k + 1]
             w = (theta - s.t) / (nxt.t - s.t)
             value = tuple(a + w * (b - a) for a, b in zip(s.y, nxt.y))
-            return Used(value, s, tau, tau, stale)
+            return Used(value, s, tau, tau, stale, nxt)
         if self.interpolate and theta > s.t + TIME_EPS:
             self._held = True  # linear wanted the next sample, which has not come
         return Used(s.y, s, t - s.t, tau, stale)
