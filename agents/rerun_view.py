@@ -563,15 +563,19 @@ def static_entities(path: str | Path) -> set[str]:
 def entity_values(path: str | Path, entity: str, component: str) -> tuple[np.ndarray, list]:
     """(times in s, values) of one component of one entity in an .rrd file, in time order: what a
     viewer would draw, read back for tests and checks (``component`` as "Points2D:positions")."""
+    import pyarrow as pa
     from rerun.chunk import RrdReader
 
     rows = []
     for chunk in RrdReader(str(path)).stream():
         if chunk.entity_path != "/" + entity.lstrip("/") or chunk.is_static:
             continue
-        data = chunk.to_record_batch().to_pydict()
-        if component not in data or TIMELINE not in data:
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names or TIMELINE not in batch.schema.names:
             continue
-        rows += [(t.total_seconds(), v) for t, v in zip(data[TIMELINE], data[component]) if v is not None]
+        # durations as integer nanoseconds: a live run's times are not whole microseconds, which
+        # Python's timedelta cannot hold
+        times = batch.column(TIMELINE).cast(pa.int64()).to_pylist()
+        rows += [(1e-9 * t, v) for t, v in zip(times, batch.column(component).to_pylist()) if v is not None]
     rows.sort(key=lambda r: r[0])
     return np.array([r[0] for r in rows]), [r[1] for r in rows]

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
+
+# Hypothesis: derandomized by default, so that a failure in CI reproduces anywhere with the same
+# examples; HYPOTHESIS_PROFILE=explore draws new examples on every run (and keeps a database).
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 from designer.distributed_lqr import design_chapter3
 from tests.thesis import thesis_spec

@@ -124,3 +124,31 @@ def test_network_override_makes_every_process_a_client_of_the_router():
     assert sc.network.mode == "client" and sc.network.connect == ("tcp/10.0.0.1:7447",)
     with pytest.raises(ScenarioError, match="--network"):
         apply_overrides(parse(GOOD), {"connect": "10.0.0.1"})
+
+
+@pytest.mark.parametrize("name,mode", [("client.json5", "client"), ("router.json5", "router")])
+def test_the_shipped_secure_configs_load_as_zenoh_configs(tmp_path, name, mode):
+    # What a user copies: configs/secure/*.json5 through [network] config (the client) or
+    # `zennet router --config` (the router), parsed by Zenoh itself, with their TLS and logins.
+    import json
+    import shutil
+
+    from zennet.session import NetworkConfig, zenoh_config
+
+    shipped = Path(__file__).resolve().parents[2] / "configs" / "secure" / name
+    shutil.copy(shipped, tmp_path / name)
+    if mode == "client":
+        toml = (Path(__file__).resolve().parents[2] / "configs" / "ch3_ring5.toml").read_text()
+        (tmp_path / "s.toml").write_text(toml + f'\n[network]\nconfig = "{name}"\n')
+        net = load(tmp_path / "s.toml").network.session_config(0, 0)
+    else:
+        net = NetworkConfig("router", (), (), str(tmp_path / name))
+    cfg = zenoh_config(net)
+    assert json.loads(cfg.get_json("mode")) == mode
+    endpoints = json.loads(cfg.get_json("connect/endpoints" if mode == "client" else "listen/endpoints"))
+    assert endpoints == ["tls/192.0.2.1:7447"]
+    auth = json.loads(cfg.get_json("transport/auth/usrpwd"))
+    assert auth["user"] == ("zennet-agent" if mode == "client" else "router")
+    if mode == "router":
+        assert json.loads(cfg.get_json("access_control/enabled")) is True
+        assert json.loads(cfg.get_json("access_control/default_permission")) == "deny"

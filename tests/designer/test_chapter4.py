@@ -20,8 +20,7 @@ SPECTRA = {
 
 def gains(k: np.ndarray) -> tuple[float, float]:
     """(position gain, velocity gain); both axes must agree (identical decoupled problems), up to
-    the solver's stopping point: at h = 2 (4.112) they came out up to 5.8e-4 apart on an AMD EPYC
-    (2026-12-17), under 2e-4 on the machines before."""
+    the solver's stopping point, which depends on the CPU: at h = 2 (4.112) up to 5.8e-4 apart."""
     np.testing.assert_allclose(k, np.kron([[k[0, 0], k[0, 2]]], np.eye(2)), atol=1e-3)
     return k[0, 0], k[0, 2]
 
@@ -83,6 +82,23 @@ def test_search_alpha_is_no_worse_than_the_default():
     base = c4.delay_dependent_fixed(A, B, H1, Q, R, SPECTRA["ring"], 5, tau=0.1)
     best = c4.search_alphas(A, B, H1, Q, R, SPECTRA["ring"], 5, tau=0.1)
     assert best.cost_bound <= base.cost_bound * (1 + 1e-9)
+
+
+def test_search_alpha_finds_a_local_minimum_from_a_grid_without_the_default():
+    # The grid holds neither (3, 3) nor the optimum: only the Nelder-Mead stage can beat the default,
+    # and the point it returns must be no worse than its neighbours, each solved on its own.
+    def bound(a0: float, a1: float) -> float:
+        try:
+            return c4.delay_dependent_fixed(A, B, H1, Q, R, SPECTRA["ring"], 5, 0.1, a0, a1).cost_bound
+        except c4.Chapter4Infeasible:
+            return math.inf
+
+    best = c4.search_alphas(A, B, H1, Q, R, SPECTRA["ring"], 5, tau=0.1, grid=(0.5, 20.0))
+    grid_best = min(bound(a0, a1) for a0 in (0.5, 20.0) for a1 in (0.5, 20.0))
+    assert math.isfinite(grid_best) and best.cost_bound < grid_best * (1 - 1e-3)
+    assert best.cost_bound <= bound(3.0, 3.0) * (1 + 1e-6)
+    for f0, f1 in ((1.25, 1.0), (0.8, 1.0), (1.0, 1.25), (1.0, 0.8)):
+        assert best.cost_bound <= bound(best.alpha0 * f0, best.alpha1 * f1) * (1 + 1e-4), (f0, f1)
 
 
 def test_theorem_4_3_1_properties():

@@ -37,6 +37,19 @@ def test_thesis_points_are_certified_and_below_the_exact_rate():
         assert alpha <= c5.exact_decay_rate(plant_5_3(), EIG, k1, k2, tau)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_points_near_the_thesis_designs_certify_just_below_the_exact_rate_and_never_above(seed):
+    # Around (5.59) and (5.61), where Prop 5.3.1 is nearly tight: each point certifies 0.85 of its
+    # exact decay rate (0.89 to 1.0 of it is certifiable there), and none 1.01 of it (the oracle).
+    rng = np.random.default_rng(100 + seed)
+    check = c5.Proposition531(plant_5_3(), EIG, 1)
+    for k1, k2, tau in [(18.3333, 11.2963, 1 / 6), (7.9936, 4.8889, 0.29136)]:
+        k1, k2, tau = (v * rng.uniform(0.97, 1.03) for v in (k1, k2, tau))
+        exact = c5.exact_decay_rate(plant_5_3(), EIG, k1, k2, tau)
+        assert check(k1, k2, tau, 0.85 * exact)[0] is Verdict.FEASIBLE, (k1, k2, tau, exact)
+        assert check(k1, k2, tau, 1.01 * exact)[0] is not Verdict.FEASIBLE, (k1, k2, tau, exact)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_certified_alpha_never_exceeds_the_exact_decay_rate(seed):
     rng = np.random.default_rng(seed)
@@ -73,6 +86,10 @@ def case_spec(case: str, evals: int, objective: str = "lmi") -> Chapter5Spec:
 def test_case_a_reaches_the_thesis_objective_within_150_evaluations():
     doc = design_chapter5(case_spec("A", 150)).to_dict()
     assert doc["objective"] <= 29.8  # thesis: k1 = 18.33, k2 = 11.29, tau = 0.1667 -> J = 29.80
+    assert doc["objective"] == pytest.approx(doc["k1"] + doc["k2"] + doc["tau"], rel=1e-12)  # (5.55)
+    recheck = c5.Proposition531(plant_5_3(), EIG, 1)  # the returned point, checked anew
+    assert recheck(doc["k1"], doc["k2"], doc["tau"], 1.0)[0] is Verdict.FEASIBLE
+    assert 1.0 <= c5.exact_decay_rate(plant_5_3(), EIG, doc["k1"], doc["k2"], doc["tau"])
     assert doc["evaluations"] == len(doc["evaluation_log"]) == 150
     best = min((e for e in doc["evaluation_log"] if e["verdict"] == "feasible"), key=lambda e: e["objective"])
     assert best["x"][:3] == [doc["k1"], doc["k2"], doc["tau"]]  # the best point comes from our log
@@ -89,6 +106,9 @@ def test_case_b_capped_and_the_exact_objective():
         assert doc["alpha_certified"] <= doc["alpha_exact"] + 1e-9
     lmi = doc["lmi_design"]
     assert lmi["alpha_certified"] <= lmi["alpha_exact"]
+    # (5.56) from the returned gains: J = (0.1 k1 + 0.1 k2 + tau) / alpha
+    assert doc["objective"] == pytest.approx((0.1 * doc["k1"] + 0.1 * doc["k2"] + doc["tau"]) / doc["alpha"],
+                                             rel=1e-12)
 
 
 @pytest.mark.slow
@@ -96,4 +116,8 @@ def test_case_b_full_budget_reproduces_the_thesis():
     doc = design_chapter5(case_spec("B", 3000)).to_dict()
     # (5.61): k1 = 7.9936, k2 = 4.8889, tau = 0.2913, alpha = 0.7915 -> objective 1.9957
     assert doc["objective"] <= 1.99573 + 1e-5
+    assert doc["objective"] == pytest.approx((0.1 * doc["k1"] + 0.1 * doc["k2"] + doc["tau"]) / doc["alpha"],
+                                             rel=1e-12)
+    assert c5.Proposition531(plant_5_3(), EIG, 1)(doc["k1"], doc["k2"], doc["tau"], doc["alpha"])[0] \
+        is Verdict.FEASIBLE
     assert doc["alpha_certified"] <= doc["alpha_exact"]

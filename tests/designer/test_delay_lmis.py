@@ -55,3 +55,21 @@ def test_vertices_share_variables():
     both = bisect(lambda t: (lmi.check(t), ""), 1e-3, exact, 1e-4).tau
     single = largest("implicit", GKC_A0, 2 * GKC_A1, exact)
     assert both <= single + 1e-4
+
+
+@pytest.mark.parametrize("method", ["implicit", "discretized", "descriptor"])
+def test_no_certificate_at_or_beyond_the_exact_margin_checked_directly(method):
+    # The bisections above stop at the exact margin, so "bound < exact" holds by construction there.
+    # Here each LMI is solved on its own at delays past the margin: a certificate there is unsound.
+    exact = delay_margin(GKC_A0, GKC_A1).tau
+    lmi = delay_lmis.build(method, GKC_A0, [GKC_A1], 1)
+    for factor in (1.0005, 1.05, 1.5, 3.0):
+        assert lmi.check(factor * exact).verdict is not Verdict.FEASIBLE, factor
+
+
+@pytest.mark.parametrize("n_parts,published", [(1, 6.0593), (2, 6.1655)])
+def test_the_published_bound_is_where_feasibility_ends(n_parts, published):
+    # Gu, Kharitonov & Chen's r_max, checked at delays on either side without a bisection
+    lmi = delay_lmis.build("discretized", GKC_A0, [GKC_A1], n_parts)
+    assert lmi.check(published - 2e-3).verdict is Verdict.FEASIBLE
+    assert lmi.check(published + 2e-3).verdict is not Verdict.FEASIBLE

@@ -50,18 +50,26 @@ def _margin_by_sign_change(a0, a1, hi, steps=400):
     return math.inf
 
 
-@pytest.mark.parametrize("seed", range(10))
-def test_frequency_crossing_agrees_with_spectral_discretisation(seed):
-    rng = np.random.default_rng(seed)
-    n = 3
+def _stable_pair(rng, n=3):
     a0 = rng.normal(size=(n, n)) - 3.0 * np.eye(n)
     a1 = rng.normal(size=(n, n)) * 3.0
     while np.max(np.linalg.eigvals(a0 + a1).real) >= 0:
         a1 *= 0.5
-    tau = delay_margin(a0, a1).tau
-    if math.isinf(tau):  # delay-independent: stable at a spread of delays
+    return a0, a1
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_frequency_crossing_agrees_with_spectral_discretisation(seed):
+    # Each seed draws pairs until one crosses (finite margin): every seed checks a crossing. The
+    # pairs stable for every delay on the way are checked to be stable at a spread of delays.
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        a0, a1 = _stable_pair(rng)
+        tau = delay_margin(a0, a1).tau
+        if not math.isinf(tau):
+            break
         assert all(spectral_abscissa(a0, a1, t) < 0 for t in (0.3, 1.0, 3.0, 10.0))
-        return
+    assert not math.isinf(tau), "no crossing pair in 100 draws"
     assert _margin_by_sign_change(a0, a1, hi=1.5 * tau, steps=60) == pytest.approx(tau, rel=1e-7)
     # at the margin the rightmost root sits on the imaginary axis
     assert abs(spectral_abscissa(a0, a1, tau)) < 1e-8

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -103,16 +105,57 @@ def test_time_varying_delay_uses_the_schedule():
     assert np.all(np.isfinite(traj.x))
 
 
+def clock_integral(t: float, tau) -> float:
+    """int_0^t max(s - tau(s), 0) ds for tau(s) = 0.1 + 0.05 cos s, in closed form: the delayed
+    clock is 0 (the initial history) until s* = tau(s*), then s - tau(s)."""
+    from scipy.optimize import brentq
+
+    start = brentq(lambda s: s - tau(s), 0.0, 1.0)
+    antiderivative = lambda s: s * s / 2 - 0.1 * s - 0.05 * np.sin(s)  # noqa: E731
+    return antiderivative(t) - antiderivative(start)
+
+
+def test_time_varying_delay_reads_the_state_at_t_minus_tau_of_t():
+    # x1 is a clock (x1 = t, through x2 = 1), and x3' = x1(t - tau(t)): x3(t) is the integral of the
+    # delayed clock, known in closed form. Ignoring the schedule's variation (tau = 0.1) moves x3(5)
+    # by 0.05 sin 5 = -0.048, a delay off by one step (1 ms) by 5e-3, no delay by 0.5.
+    tau = lambda t: 0.1 + 0.05 * np.cos(t)  # noqa: E731
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    B = np.array([[0.0], [0.0], [1.0]])
+    law = LinearDelayLaw(F0=np.zeros((1, 3)), F1=np.array([[1.0, 0.0, 0.0]]), G=np.zeros((1, 3)))
+    traj = simulate(A, B, law, np.zeros((1, 1)), np.array([[0.0, 1.0, 0.0]]), 5.0, 1e-3,
+                    DelayInput(0.05, 0.15, shared=tau))
+    for k in (1000, 3000, 5000):
+        t = traj.t[k]
+        assert traj.x[k, 0, 2] == pytest.approx(clock_integral(t, tau), abs=5e-4), t
+
+
+def below_step_exact(t: float, tau: float) -> float:
+    """x' = -x(t - tau), x = 1 on [-tau, 0]: the method of steps in closed form,
+    x(t) = sum_{k=0}^{floor(t/tau)+1} (-1)^k (t - (k - 1) tau)^k / k!."""
+    total, term_index = 0.0, int(t // tau) + 1
+    for k in range(term_index + 1):
+        base = t - (k - 1) * tau
+        if base <= 0:
+            break
+        total += (-1) ** k * np.exp(k * np.log(base) - math.lgamma(k + 1))
+    return total
+
+
 def test_delay_below_the_step_is_extrapolated_accurately():
-    # x' = -x(t - tau) with tau = dt / 2: close to x' = -x, whose root is -1; the exact rightmost
-    # root s of s = -e^{-s tau} is about -(1 + tau), so x(2) ~ e^{-2 (1 + tau)}.
+    # x' = -x(t - tau) with tau = dt / 2, against the exact solution: a delay ignored (tau = 0) or
+    # off by a whole step would move x(2) by 1e-3 relative; the method achieves about 1e-7.
     dt, tau = 1e-3, 5e-4
+    assert below_step_exact(3.0, 1.0) == pytest.approx(method_of_steps(3.0), abs=1e-12)
     traj = simulate(np.zeros((1, 1)), np.ones((1, 1)), scalar_law(-1.0), np.zeros((1, 1)), np.ones((1, 1)),
                     2.0, dt, DelayInput.fixed(tau))
     from designer.characteristic import characteristic_roots
 
     s = characteristic_roots(np.zeros((1, 1)), -np.ones((1, 1)), tau, count=1)[0].real
     assert traj.x[-1, 0, 0] == pytest.approx(np.exp(2 * s), rel=2e-3)
+    exact = below_step_exact(2.0, tau)
+    assert abs(exact - np.exp(-2.0)) / exact > 5e-4  # the delay is visible at this tolerance
+    assert traj.x[-1, 0, 0] == pytest.approx(exact, rel=1e-6)
 
 
 def test_rejections():

@@ -82,44 +82,46 @@ def _certificates(d: Path, ips: list[str]) -> dict:
                                         ("other_ca", "other.pem"))}
 
 
-def _client(path: Path, endpoint: str, ca: str, user: str | None) -> Path:
+def _client(path: Path, endpoint: str, ca: str, user: str | None, password: str | None = None) -> Path:
     cfg = {"mode": "client", "connect": {"endpoints": [endpoint]}, "scouting": {"multicast": {"enabled": False}},
            "transport": {"link": {"tls": {"root_ca_certificate": ca}}}}
     if user:
-        cfg["transport"]["auth"] = {"usrpwd": {"user": user, "password": f"{user}-secret"}}
+        cfg["transport"]["auth"] = {"usrpwd": {"user": user, "password": password or f"{user}-secret"}}
     path.write_text(json.dumps(cfg))
     return path
 
 
+def _shipped(name: str, path: Path, replacements: dict[str, str]) -> Path:
+    """configs/secure/<name> as a user adapts it: the placeholder addresses and paths replaced."""
+    text = (ROOT / "configs" / "secure" / name).read_text()
+    for old, new in replacements.items():
+        assert old in text, f"configs/secure/{name} no longer has {old!r}"
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
+
+
 def test_tls_and_access_control_keep_uncredentialed_sessions_out_of_a_run(hosts, tmp_path):
+    # The router and the agents run the shipped configs/secure/*.json5, with the placeholders replaced
     h = hosts
     certs = _certificates(tmp_path, [h.router_a, h.router_b])
-    (tmp_path / "users.txt").write_text("zennet-agent:zennet-agent-secret\nguest:guest-secret\n")
+    (tmp_path / "users.txt").write_text("zennet-agent:change-me\nguest:guest-secret\n")
     endpoint, endpoint_b = f"tls/{h.router_a}:7448", f"tls/{h.router_b}:7448"
-    router_cfg = {
-        "mode": "router", "listen": {"endpoints": [endpoint, endpoint_b]}, "scouting": {"multicast": {"enabled": False}},
-        "transport": {"link": {"tls": {"listen_certificate": certs["cert"], "listen_private_key": certs["key"]}},
-                      "auth": {"usrpwd": {"user": "router", "password": "router-secret",
-                                          "dictionary_file": str(tmp_path / "users.txt")}}},
-        "access_control": {
-            "enabled": True, "default_permission": "deny",
-            "rules": [{"id": "run", "permission": "allow", "flows": ["ingress", "egress"],
-                       "messages": ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
-                                    "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
-                       "key_exprs": ["zennet/**"]}],
-            "subjects": [{"id": "agents", "usernames": ["zennet-agent"]}],
-            "policies": [{"rules": ["run"], "subjects": ["agents"]}]}}
-    (tmp_path / "router.json5").write_text(json.dumps(router_cfg))
+    _shipped("router.json5", tmp_path / "router.json5", {
+        '["tls/192.0.2.1:7447"]': json.dumps([endpoint, endpoint_b]), "/etc/zennet/router.pem": certs["cert"],
+        "/etc/zennet/router.key": certs["key"], "/etc/zennet/users.txt": str(tmp_path / "users.txt")})
     router = subprocess.Popen(h.cmd(h.router, sys.executable, "-m", "agents.cli", "router", "--config",
                                     str(tmp_path / "router.json5")), cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
     try:
         assert "listening" in router.stdout.readline(), router.stderr.read()
         key = "zennet/secure/agent/1/y"
-        listener = _client(tmp_path / "listener.json5", endpoint, certs["ca"], "zennet-agent")  # host a
-        agent = _client(tmp_path / "agent.json5", endpoint_b, certs["ca"], "zennet-agent")  # host b
+        listener = _shipped("client.json5", tmp_path / "listener.json5",  # host a
+                            {'["tls/192.0.2.1:7447"]': json.dumps([endpoint]), "/etc/zennet/ca.pem": certs["ca"]})
+        agent = _shipped("client.json5", tmp_path / "agent.json5",  # host b
+                         {'["tls/192.0.2.1:7447"]': json.dumps([endpoint_b]), "/etc/zennet/ca.pem": certs["ca"]})
         intruder = _client(tmp_path / "intruder.json5", endpoint_b, certs["ca"], None)
-        wrong_ca = _client(tmp_path / "wrong-ca.json5", endpoint_b, certs["other_ca"], "zennet-agent")
+        wrong_ca = _client(tmp_path / "wrong-ca.json5", endpoint_b, certs["other_ca"], "zennet-agent", "change-me")
         guest = _client(tmp_path / "guest.json5", endpoint_b, certs["ca"], "guest")  # valid login, not in the ACL
         zc = [sys.executable, "-m", "tests.multihost.zclient"]
         sub = subprocess.Popen(h.cmd(h.a, *zc, str(listener), "sub", key, "10"), cwd=ROOT, stdout=subprocess.PIPE,
