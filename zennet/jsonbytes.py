@@ -9,8 +9,8 @@ library is the fallback wherever the two would differ:
 - :func:`dumps` gives what ``json.dumps(doc, separators=(",", ":"))`` gives, up to the spelling of
   floats (both write the shortest text that reads back to the same double: ``1e-05`` / ``1e-5``)
   and of non-ASCII text (escaped / UTF-8). orjson writes NaN and infinities as ``null``, which
-  would lose them, so an output with a ``null`` in it is made again by the standard library (a
-  real ``None`` comes out the same either way); so is anything orjson refuses (integers beyond
+  would lose them, so an output with a ``null`` in it and a non-finite float in its document is made
+  again by the standard library (a real ``None`` comes out the same either way); so is anything orjson refuses (integers beyond
   64 bits, numpy scalars, non-string keys). ``allow_nan=False`` raises ValueError on a NaN or
   an infinity, as the standard library does.
 - :func:`loads` reads with orjson and, for anything orjson rejects, with ``json.loads``: the same
@@ -24,6 +24,7 @@ library is the fallback wherever the two would differ:
 from __future__ import annotations
 
 import json
+import math
 
 import orjson
 
@@ -33,10 +34,26 @@ def dumps(doc, allow_nan: bool = True) -> bytes:
     try:
         out = orjson.dumps(doc)
     except TypeError:
-        out = b"null"  # something orjson does not take: the standard library decides
-    if b"null" in out:
+        out = None  # something orjson does not take: the standard library decides
+    if out is None or (b"null" in out and _non_finite(doc)):
         return json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()
     return out
+
+
+def _non_finite(doc) -> bool:
+    """Whether a float NaN or infinity is anywhere in ``doc`` (orjson would write it as null; a
+    ``None`` is null either way, so a record with nulls but finite floats stays orjson's)."""
+    stack = [doc]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, float):
+            if not math.isfinite(item):
+                return True
+        elif isinstance(item, dict):
+            stack.extend(item.values())
+        elif isinstance(item, (list, tuple)):
+            stack.extend(item)
+    return False
 
 
 def loads(data: bytes | str):
