@@ -142,7 +142,8 @@ def bench_chapter5(quick: bool, say) -> dict:
     say(f"  Prop. 5.3.1 check (n_p = 1, {per_check['modes']} modes): mean {per_check['mean_ms']:.1f} ms, "
         f"median {per_check['median_ms']:.1f} ms, certified points {per_check['feasible_mean_ms']:.1f} ms")
     cases = {}
-    for case, budget in (("A", 300 if quick else 1000), ("B", 600 if quick else 3000)):
+    # Case B at its full budget in both modes: the thesis's point (5.61), J = 1.99573, is its measure
+    for case, budget in (("A", 300 if quick else 1000), ("B", 3000)):
         t0 = time.perf_counter()
         doc = design_chapter5(_chapter5_spec(case, budget)).to_dict()
         seconds = time.perf_counter() - t0
@@ -151,11 +152,11 @@ def bench_chapter5(quick: bool, say) -> dict:
             best = min(best, e["objective"])
             if i in (25, 50, 100, 200, 300, 600, 1000, 2000, 3000) or i == len(doc["evaluation_log"]):
                 curve.append({"evaluations": i, "best_objective": best})
-        cases[case] = {"seconds": seconds, "k1": doc["k1"], "k2": doc["k2"], "tau": doc["tau"],
+        cases[case] = {"seconds": seconds, "direct_seconds": doc["search_seconds"], "k1": doc["k1"], "k2": doc["k2"], "tau": doc["tau"],
                        "alpha": doc["alpha"], "objective": doc["objective"],
                        "alpha_certified": doc["alpha_certified"], "alpha_certified_max": doc["alpha_certified_max"],
                        "alpha_exact": doc["alpha_exact"], "best_vs_evaluations": curve}
-        say(f"  case {case}: {budget} evaluations in {seconds:.1f} s -> k1 {doc['k1']:.4f}, k2 {doc['k2']:.4f}, "
+        say(f"  case {case}: {budget} evaluations in {seconds:.1f} s (DIRECT {doc['search_seconds']:.1f} s) -> k1 {doc['k1']:.4f}, k2 {doc['k2']:.4f}, "
             f"tau {doc['tau']:.4f}, alpha {doc['alpha']:.4f}, objective {doc['objective']:.5f}; alpha certified "
             f"{doc['alpha_certified']:.4f} (max {doc['alpha_certified_max']:.4f}) vs exact {doc['alpha_exact']:.4f}")
         say("    best objective after " + ", ".join(f"{c['evaluations']}: {c['best_objective']:.4f}" for c in curve))
