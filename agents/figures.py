@@ -112,7 +112,8 @@ def live_sweep_plot(doc: dict, curves: dict | None, path: Path) -> Path:
         _margin_lines(ax, doc)
     ax.set(xlabel={"tau": "fixed delay tau [s]", "loss": "sample loss probability",
                    "jitter": "delay jitter amplitude [s]"}[axis],
-           ylabel="decay rate [1/s] (> 0: converges)", title=f"{doc['scenario']}: live delay sweep")
+           ylabel="decay rate [1/s] (> 0: converges)",
+           title=f"{doc['scenario']}: live {'delay' if axis == 'tau' else axis} sweep")
     ax.legend(fontsize="x-small", loc="best")
     return _save(fig, path)
 

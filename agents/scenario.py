@@ -72,6 +72,9 @@ class DelaySection:
     stale_after: float | None = None  # None: 10 control periods
     stale_policy: str = "hold"  # hold | drop
     interpolation: str = "hold"  # hold: latest sample at or before t - tau; linear
+    #: given on the command line (--tau): it replaces chapter 5's designed delay too, so that a
+    #: delay sweep (zennet sweep --tau) moves the delay of a chapter 5 loop
+    overridden: bool = False
 
     def model(self, horizon: float):
         """The zennet delay schedule this section describes."""
@@ -470,8 +473,8 @@ def apply_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     if overrides.get("tau") is not None:
         if overrides["tau"] < 0:
             raise ScenarioError("--tau: must be >= 0 s")
-        scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed",
-                                                   params={"tau": float(overrides["tau"])}, per_link=False))
+        scenario = replace(scenario, delay=replace(scenario.delay, kind="fixed", params={"tau": float(overrides["tau"])},
+                                                   per_link=False, overridden=True))
     return _delay_overrides(scenario, overrides)
 
 

@@ -43,10 +43,10 @@ def link_delay_models(scenario: Scenario, duration: float) -> dict:
 
 def link_delays(scenario: Scenario, design_tau: float | None):
     """(i, j) -> the delay model of link j -> i (j == i: the agent's own delayed output) as the live
-    agents' delay lines hold it: chapter 5's designed delay, else the scenario's realisation (per link,
-    or shared), the same as the reference simulator's."""
+    agents' delay lines hold it: chapter 5's designed delay (unless --tau overrode it), else the
+    scenario's realisation (per link, or shared), the same as the reference simulator's."""
     duration = scenario.run.duration
-    if design_tau is not None:
+    if design_tau is not None and not scenario.delay.overridden:
         fixed = delay_models.FixedDelay(design_tau)
         return lambda i, j: fixed
     if scenario.delay.per_link:
@@ -79,7 +79,7 @@ def run(scenario: Scenario, design: DesignedLaw, relative: bool = True, tau: flo
     a, b = scenario.agent.A, scenario.agent.B
     x0 = scenario.run.initial_states(scenario.graph.n, a.shape[0], scenario.agent.positions)
     if tau is None and design.design_tau is not None:
-        tau = design.design_tau
+        tau = scenario.delay.params["tau"] if scenario.delay.overridden else design.design_tau
     return simulate_law(a, b, design.law(relative), scenario.graph.laplacian, x0, duration, scenario.run.dt,
                         delay_input(scenario, duration, tau))
 

@@ -86,7 +86,7 @@ def layout_for(scenario, design, applied: float | None = None, bounds_pad: float
     mid = 0.5 * (lo + hi)
     edges = tuple((i, j) for i in range(n) for j in graphs.neighbours(sc.graph.laplacian, i) if i < j)
     if applied is None:
-        applied = design.design_tau if design.design_tau is not None else (
+        applied = design.design_tau if design.design_tau is not None and not sc.delay.overridden else (
             sc.delay.params.get("tau") if sc.delay.kind == "fixed" and not sc.delay.per_link else None)
     return ViewLayout(n, pos, edges, targets, formation,
                       ((mid[0] - half, mid[0] + half), (mid[1] - half, mid[1] + half)),

@@ -8,7 +8,7 @@ from agents import simulate as sim
 from agents.cli import main
 from agents.designs import load_design
 from agents.recording import read_run
-from agents.scenario import ScenarioError, load, parse
+from agents.scenario import ScenarioError, apply_overrides, load, parse
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "ch3_ring5.toml"
@@ -135,6 +135,15 @@ def test_chapter5_case_b_reaches_the_square_not_its_mirror(tmp_path):
     assert s["tau"] == design["tau"]  # the designed artificial delay is the one applied
     lo, hi = design["stable_tau_interval"]
     assert lo <= design["tau"] <= hi
+    # --tau moves chapter 5's delay (what zennet sweep --tau does): beyond the stable window the
+    # loop does not converge, in the reference and in the agents' delay lines alike
+    scenario = apply_overrides(load(cfg), {"tau": hi * 1.1})
+    law = load_design(out / "design.json", scenario)
+    assert sim.link_delays(scenario, law.design_tau)(0, 1)(0.0) == pytest.approx(hi * 1.1)
+    assert sim.run(scenario, law).tau[0] == pytest.approx(hi * 1.1)
+    assert not sim.score(scenario, law, sim.run(scenario, law, duration=20.0))["converged"]
+    plain = load(cfg)
+    assert sim.link_delays(plain, law.design_tau)(0, 1)(0.0) == pytest.approx(design["tau"])
 
 
 def test_the_library_simulates_what_zennet_simulate_records(short_run, tmp_path):
