@@ -16,8 +16,8 @@ used instead of (3.33): it needs no matrix square root and is much better condit
 Clarabel stops with a numerical error at Q2 = 50 I (Table 3.4) and leaves Phi uncertain in the third
 digit at Q2 = 75 I; with (3.54) it reproduces all three printed Phi of Table 3.4. At Q2 = 75 I the
 optimum is flat in Phi and Clarabel stops "optimal_inaccurate": where it stops depends on the CPU
-(the two axes, identical problems, came out 1.4123 and 1.4128 on the machines of 2026-12-14
-to 16, 1.3981 and 1.4282 on an AMD EPYC on 2026-12-17, printed 1.4126). (3.33) is kept for a
+(the two axes, identical problems, come out between 1.398 and 1.428; printed 1.4126;
+docs/thesis.md). (3.33) is kept for a
 singular Q1 + lambda Q2 (Q1 only semi-definite at lambda = 0).
 
 The scalable variant (``vertices=True``) uses (3.54) at lambda in {0, 2 delta_max} with one common

@@ -37,12 +37,10 @@ ROOT = Path(__file__).resolve().parents[2]
 #: 3 % of an agent's ~140 MiB an hour). Fixed before the measurement it judges, not fitted to it.
 FLAT_KIB_PER_MIN = 64.0
 #: a process's warm-up, not judged: every process's resident size rises by 0.2 to 0.5 MiB over its
-#: first minutes and then levels off (the never-killed agents of the soaks of 2026-12-16: +62 to
-#: +114 KiB/min from minute 1 to 6 of their life, +6 to +31 after; the half-hour soak's second half
-#: -2 to +35). Until 2026-12-17 the rule judged the second half of every process that lived half
-#: the run, so in a 10-minute soak a process killed or restarted midway was judged on minutes 3 to
-#: 6 of its life, its warm-up, and the verdict went either way on the same seed (docs/soak.md).
-#: Decided on that evidence, before the runs that the new rule judges.
+#: first minutes and then levels off (never-killed agents: +62 to +114 KiB/min from minute 1 to 6
+#: of their life, +6 to +31 after). Judging a fixed half of the run instead put a process
+#: restarted midway on its warm-up, and the verdict went either way on the same seed
+#: (docs/notes/soak.md). Decided before the runs that this rule judges.
 WARM_UP_S = 360.0
 #: the shortest judged window after the warm-up (3 minutes of 1 s samples: standard errors of
 #: about 5 to 15 KiB/min); a process that lives less past its warm-up is reported, not judged
@@ -52,11 +50,10 @@ VERDICT_DURATION_S = 1800.0
 #: the shortest soak (``--duration``): kills every 30 s and slopes from each process's second
 #: minute on; the memory verdict needs ``WARM_UP_S + MIN_WINDOW_S`` (null in a shorter soak)
 MIN_DURATION_S = 120.0
-#: the watcher's sampling period. The resident sizes scatter by 95 to 195 KiB around their trend
-#: (soak E, 2026-12-16), nearly independently from one 5 s sample to the next for the agents and
-#: the recorder (lag-1 autocorrelation -0.1 to +0.3; the viewer's +0.4 to +0.7). Sampled every
-#: 5 s, a restarted agent's late slope had a standard error of up to 27 KiB/min against the 64
-#: of the verdict; five times the samples cut that by up to sqrt(5).
+#: the watcher's sampling period. The resident sizes scatter by 95 to 195 KiB around their trend,
+#: nearly independently from one sample to the next (lag-1 autocorrelation -0.1 to +0.3 for the
+#: agents and the recorder): every 5 s, a restarted agent's late slope had a standard error of up
+#: to 27 KiB/min against the verdict's 64; five times the samples cut that by up to sqrt(5).
 SAMPLE_EVERY_S = 1.0
 #: the run's listening processes besides the agents (the viewer only with a live view)
 LISTENERS = ("recorder", "viewer")

@@ -87,8 +87,8 @@ json.dump({"ticks": k}, open(sys.argv[1] + ".json", "w"))
 def test_sigterm_in_the_middle_of_writing_ends_between_two_ticks_with_a_finished_file(tmp_path):
     """The agents' loop pattern: SIGTERM at a random moment of a writing loop. With a StopRequest the
     loop ends between two ticks and the file is finished and indexed. With SystemExit raised inside
-    a write (and the file closed in a ``finally``), 1 of these 8 files had an index that missed a
-    chunk (tried once; seen in CI too)."""
+    a write (and the file closed in a ``finally``), files could end with an index that missed a
+    chunk."""
     import random
     import signal
     import subprocess

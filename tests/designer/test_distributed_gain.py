@@ -28,8 +28,8 @@ def test_table_3_4_phi(q2, phi, atol):
     _, _, gain = solve(thesis_spec(Q2=q2 * np.eye(4)))
     # The optimum is flat in Phi, so the printed fourth digit is a solver stopping point, and where
     # Clarabel stops depends on the CPU (the two axes are identical problems): at Q2 = 50 I the axes
-    # came out 1.0805/1.0806 on the machines of 2026-12-14..16 and 1.0799/1.0814 on an AMD EPYC
-    # (2026-12-17); at Q2 = 75 I (status optimal_inaccurate) 1.4123/1.4128 and 1.3981/1.4282.
+    # come out between 1.0799 and 1.0814, at Q2 = 75 I (status optimal_inaccurate) between 1.3981
+    # and 1.4282.
     np.testing.assert_allclose(np.diag(gain.Phi), [phi, phi], atol=atol)
 
 

@@ -90,9 +90,9 @@ def _all_links(report_dir: Path) -> dict:
 #: keep soft real time: a sample published that late is late however well the delay line works
 LATE_TICK_SHARE_MAX = 0.10
 #: the below-tau case's tick rate: what it judges (a delay below tau absorbed exactly) does not
-#: depend on the rate, and at the scenario's 200 Hz a 2-core machine did not keep real time beside
-#: the router and the delay relay (2026-12-16: 17 to 91 % of the ticks late; at 100 Hz 13 to 53 %,
-#: at 50 Hz 0 % in 4 runs). tau = 140 ms is 7 periods at 50 Hz, as it is 28 at 200 Hz.
+#: depend on the rate, and at the scenario's 200 Hz a 2-core machine does not keep real time beside
+#: the router and the delay relay (17 to 91 % of the ticks late; at 100 Hz 13 to 53 %, at 50 Hz
+#: none). tau = 140 ms is 7 periods at 50 Hz, as it is 28 at 200 Hz.
 RATE_HZ = 50.0
 
 
@@ -104,7 +104,7 @@ def _late_tick_share(report_dir: Path) -> float:
 def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
     """At ``RATE_HZ``, and judged only on a run that kept real time: where more ticks are late
     than ``LATE_TICK_SHARE_MAX``, the samples were late at their source, and the test skips,
-    saying so (it did at 200 Hz on a 2-core machine, in every CI run of 2026-12-16)."""
+    saying so (as it does at 200 Hz on a 2-core machine)."""
     h = hosts
     # 40 ms each way (symmetric: the clock estimate stays unbiased); host b's clients reach each other
     # through the router, twice across the link: 80 ms, still well below tau = 140 ms
@@ -115,7 +115,7 @@ def test_a_delay_below_tau_is_absorbed_exactly(hosts, design, tmp_path):
         links = _all_links(work / "a")
         share = _late_tick_share(work / "a")
         # a late sample between agents 0 and 1 (host a, no delay, 140 ms to spare) means the whole
-        # machine stalled (seen once in CI: 7 and 11 late there, latency max 191 ms): run once more.
+        # machine stalled (a latency of ~200 ms on loopback): run once more.
         # Late samples only on the delayed links fail at once, as does a second stall.
         if share <= LATE_TICK_SHARE_MAX and links[(0, 1)]["late"] == 0 and links[(1, 0)]["late"] == 0:
             break
