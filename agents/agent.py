@@ -54,7 +54,7 @@ from zennet.clock import RunClock, measure_offset, offset_with_retry
 from zennet.delay_line import TIME_EPS, DelayLine, Used
 from zennet.receiver import Receiver
 from zennet.session import (StopRequest, add_port_arguments, declare_reliable_publisher, install_signal_handlers,
-                            open_session)
+                            open_session, use_one_runtime_thread)
 
 
 #: samples each neighbour's subscriber keeps until the tick takes them in (20 s at 200 Hz)
@@ -190,6 +190,7 @@ def build_agent(rundir: Path, i: int, run: str, delay_offset: float = 0.0):
 def main(argv=None) -> int:
     args = parse_args(argv)
     install_signal_handlers()
+    use_one_runtime_thread()
     rundir = Path(args.rundir)
     scenario, design, agent = build_agent(rundir, args.id, args.run_id, args.delay_offset)
     i, run = args.id, args.run_id

@@ -70,16 +70,23 @@ def zenoh_config(net: NetworkConfig) -> zenoh.Config:
 
 
 #: Zenoh's runtimes (rx, tx, acc, net, app: five thread pools by default) handed over to one
-#: worker thread. On a 2-core machine it cut the floor's CPU per tick by about 16 %
-#: (``zennet bench emulation``'s floor row; docs/benchmarks.md). A ``ZENOH_RUNTIME`` already in
-#: the environment is left as it is. It is read once, when a process opens its first session.
+#: worker thread. On a 2-core machine it cut a bare agent's CPU per tick by about 16 %
+#: (``zennet bench emulation``'s floor row; docs/benchmarks.md). For processes that only publish,
+#: subscribe and ask short queries (the agents): a launcher serving files from a queryable while
+#: it asks for others' stops getting replies on one thread.
 ONE_RUNTIME_THREAD = ("(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), "
                       "app: (worker_threads: 1))")
 
 
+def use_one_runtime_thread() -> None:
+    """Run this process's Zenoh on one runtime thread (:data:`ONE_RUNTIME_THREAD`), unless the
+    environment sets ``ZENOH_RUNTIME`` already. Call it before the first session is opened: Zenoh
+    reads the variable once."""
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_RUNTIME_THREAD)
+
+
 @contextmanager
 def open_session(net: NetworkConfig) -> Iterator[zenoh.Session]:
-    os.environ.setdefault("ZENOH_RUNTIME", ONE_RUNTIME_THREAD)
     session = zenoh.open(zenoh_config(net))
     try:
         yield session

@@ -88,6 +88,9 @@ def run_floor(n: int, rate: float, duration: float, start_in: float = 4.0) -> di
 
 
 def main(argv: list[str]) -> int:
+    from zennet.session import use_one_runtime_thread
+
+    use_one_runtime_thread()  # as the agents run (agents.agent), so that the ratio compares like with like
     kind = argv[0]
     if kind == "agent":
         i, n, rate, duration, seed, t0 = int(argv[1]), int(argv[2]), float(argv[3]), float(argv[4]), int(argv[5]), \
