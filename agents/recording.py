@@ -145,8 +145,8 @@ class McapFile:
         ``doc`` may be a function that makes the message, called when its batch is written.
         MCAP times are unsigned: a time before t0 (a sample the recorder receives a few µs before
         its own clock reaches t0, within the clock estimate's error) is logged at 0; the message
-        keeps the real value. Once a crash in the middle of a message (a negative time) left the
-        chunk unfinishable: the recorder exited and the run's whole wire log was lost."""
+        keeps the real value. (A negative time would fail inside the write and leave the chunk,
+        and with it the whole file, unfinishable.)"""
         ns = max(0, int(round(t * 1e9)))
         pub = ns if publish_t is None else max(0, int(round(publish_t * 1e9)))
         self._held.append((self._channel[topic], ns, pub, sequence, doc))

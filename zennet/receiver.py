@@ -58,7 +58,7 @@ class Receiver:
                 self.on_accept(s, now)
 
     def drain(self, subscribers: dict[int, object]) -> None:
-        """Take in what each FIFO subscriber holds (sender j -> the subscriber of j's key alone),
+        """Take in what each channel subscriber holds (sender j -> the subscriber of j's key alone),
         each stamped with the time it is taken in: the reader polls just before it reads. (One
         stamp for the whole drain would date a sample that arrives during it before its own
         sample time, and count it ``ahead``.)"""
