@@ -66,13 +66,22 @@ class LinearDelayLaw:
         >>> law.input(np.array([1.0, 1.0]), np.array([2.0, 0.0]))
         array([-4.])
         """
+        return self.with_state(x, self.delayed_part(z, own_delayed, offset))
+
+    def delayed_part(self, z, own_delayed=None, offset=None) -> np.ndarray:
+        """-G z + F1 w_i(t - tau_ii) + v: the part of u that the current state does not enter
+        (the reference simulator reuses it across RK4 stages that share a time)."""
         f0t, f1t, gt = self._t
-        u = -(x @ f0t) - z @ gt
+        w = -(z @ gt)
         if own_delayed is not None and self._own:
-            u = u + own_delayed @ f1t
+            w = w + own_delayed @ f1t
         if offset is not None:
-            u = u + offset
-        return u
+            w = w + offset
+        return w
+
+    def with_state(self, x, delayed_part) -> np.ndarray:
+        """u = -F0 x + (the delayed part)."""
+        return delayed_part - x @ self._t[0]
 
     def on_outputs(self, c: np.ndarray) -> "LinearDelayLaw":
         """The same law acting on y = C x: F1 = F1' C, G = G' C solved for F1', G'.

@@ -175,42 +175,104 @@ def simulate_law(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: n
     steps = _check_inputs(x0, laplacian, duration, dt, delay)
     law = law.on_states()
     n_agents, n = x0.shape
-    offsets = np.zeros((n_agents, b.shape[1])) if law.offsets is None else law.offsets
-    at, bt = a.T, b.T
     hist = _History(steps, x0, dt)
     net = _Network(hist, laplacian, delay, law.uses_own)
-    us = np.zeros((steps + 1, n_agents, b.shape[1]))
-    zs = np.zeros((steps + 1, n_agents, n))
-    taus = np.zeros(steps + 1) if delay.shared is not None else np.zeros((steps + 1, len(net.links)))
-
-    def deriv(t: float, x: np.ndarray) -> np.ndarray:
-        xd, z, _ = net.delayed(t, x)
-        return x @ at + law.input(x, z, xd, offsets) @ bt
-
-    def record(k: int, t: float, x: np.ndarray) -> np.ndarray:
-        """Inputs at grid point k (for the record) and the derivative there."""
-        xd, z, tau = net.delayed(t, x)
-        u = law.input(x, z, xd, offsets)
-        us[k], zs[k], taus[k] = u, z, tau
-        return x @ at + u @ bt
-
-    half = 0.5 * dt
-    x = hist.hd[0, 0]
-    for k in range(steps):
-        t = k * dt
-        hist.complete = k - 1
-        k1 = record(k, t, x)
-        hist.hd[k, 1] = k1
-        hist.complete = k
-        k2 = deriv(t + half, x + half * k1)
-        k3 = deriv(t + half, x + half * k2)
-        k4 = deriv(t + dt, x + dt * k3)
-        x = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        hist.hd[k + 1, 0] = x
-    hist.complete = steps - 1
-    hist.hd[steps, 1] = record(steps, steps * dt, x)
-    return Trajectory(t=np.arange(steps + 1) * dt, x=hist.h.copy(), u=us, z=zs, tau=taus,
+    rec = _Record(steps, n_agents, b.shape[1], n, delay.shared is not None, len(net.links))
+    step = _Rk4(a, b, law, law.offsets if law.offsets is not None else np.zeros((n_agents, b.shape[1])))
+    if law.uses_own or np.any(law.G):
+        step.delayed(hist, net, rec, steps, dt, delay.tau_max > 0.0)
+    else:
+        step.undelayed(hist, net, rec, steps, dt)
+    return Trajectory(t=np.arange(steps + 1) * dt, x=hist.h.copy(), u=rec.u, z=rec.z, tau=rec.tau,
                       links=tuple(map(tuple, net.links.tolist())))
+
+
+@dataclass
+class _Record:
+    """Inputs, relative information and delays at every grid point."""
+
+    u: np.ndarray
+    z: np.ndarray
+    tau: np.ndarray
+
+    def __init__(self, steps: int, n_agents: int, m: int, n: int, shared: bool, n_links: int) -> None:
+        self.u = np.zeros((steps + 1, n_agents, m))
+        self.z = np.zeros((steps + 1, n_agents, n))
+        self.tau = np.zeros(steps + 1) if shared else np.zeros((steps + 1, n_links))
+
+
+class _Rk4:
+    """Classical RK4 on x' = x M + w(t) B' (row vectors), M = A' - F0' B', where w is the part of u
+    that the current state does not enter (:meth:`LinearDelayLaw.delayed_part`)."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, offsets: np.ndarray) -> None:
+        self.law, self.offsets, self.bt = law, offsets, b.T
+        self.m_x = a.T - law.F0.T @ self.bt
+
+    def delayed(self, hist: _History, net: _Network, rec: _Record, steps: int, dt: float, cache: bool) -> None:
+        """Step the delayed network. With a delay, w depends on t and the stored history only, so
+        the stages at t + dt/2 (k2, k3) and at t + dt (k4, then the next step's k1) compute it once;
+        without one z = (L (x) I) x(t) is recomputed at every stage."""
+        law, offsets, bt, m_x = self.law, self.offsets, self.bt, self.m_x
+        seen: dict[tuple[float, int], tuple] = {}
+
+        def drive(t: float, x: np.ndarray) -> tuple:
+            key = (t, hist.complete)
+            found = seen.get(key)
+            if found is None:
+                xd, z, tau = net.delayed(t, x)
+                w = law.delayed_part(z, xd, offsets)
+                found = (w, w @ bt, z, tau)
+                if cache:
+                    if len(seen) >= 3:
+                        del seen[next(iter(seen))]
+                    seen[key] = found
+            return found
+
+        def record(k: int, x: np.ndarray) -> np.ndarray:
+            """u, z and tau at grid point k, and the derivative there."""
+            w, wb, z, tau = drive(k * dt, x)
+            rec.u[k], rec.z[k], rec.tau[k] = law.with_state(x, w), z, tau
+            return x @ m_x + wb
+
+        half = 0.5 * dt
+        x = hist.hd[0, 0]
+        for k in range(steps):
+            t = k * dt
+            hist.complete = k - 1
+            k1 = hist.hd[k, 1] = record(k, x)
+            hist.complete = k
+            x2 = x + half * k1
+            k2 = x2 @ m_x + drive(t + half, x2)[1]
+            x3 = x + half * k2
+            k3 = x3 @ m_x + drive(t + half, x3)[1]
+            x4 = x + dt * k3
+            k4 = x4 @ m_x + drive((k + 1) * dt, x4)[1]
+            x = hist.hd[k + 1, 0] = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        hist.complete = steps - 1
+        hist.hd[steps, 1] = record(steps, x)
+
+    def undelayed(self, hist: _History, net: _Network, rec: _Record, steps: int, dt: float) -> None:
+        """A law that reads no delayed signal (the plain LQR baseline, G = 0): x' = x M + c with c
+        constant, whose RK4 step is exactly x+ = x P + c Q with P and Q the Taylor polynomials of
+        degree 4 and 3 in h M. z and tau are still recorded, read as in :meth:`delayed`."""
+        h_m = dt * self.m_x
+        eye = np.eye(h_m.shape[0])
+        h2 = h_m @ h_m
+        h3 = h2 @ h_m
+        p = eye + h_m + h2 / 2.0 + h3 / 6.0 + h3 @ h_m / 24.0
+        cq = (self.offsets @ self.bt) @ (dt * (eye + h_m / 2.0 + h2 / 6.0 + h3 / 24.0))
+        x = hist.hd[0, 0]
+        for k in range(steps):
+            x = hist.hd[k + 1, 0] = x @ p + cq
+        xs = hist.hd[:, 0]
+        w = self.offsets @ self.bt
+        hist.hd[:, 1] = xs @ self.m_x + w
+        rec.u[:] = self.law.with_state(xs, self.law.delayed_part(np.zeros_like(xs), None, self.offsets))
+        for k in range(steps + 1):
+            hist.complete = k - 1
+            _, rec.z[k], rec.tau[k] = net.delayed(k * dt, xs[k])
+        hist.complete = steps - 1
 
 
 def simulate(design, x0, duration: float, *, tau: float | None = None, delay: DelayInput | None = None,
