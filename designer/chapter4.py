@@ -26,7 +26,6 @@ from typing import Callable
 
 from designer import cvx as cp
 import numpy as np
-from scipy.optimize import minimize
 
 from designer.lmi import SOLVER, SOLVER_OPTIONS, sym_bmat
 from designer.errors import DesignError
@@ -255,6 +254,8 @@ def search_alphas(a, b, h, q, r, eigenvalues, n_agents, tau: float,
 
     start = min(((x, y) for x in grid for y in grid), key=lambda p: bound(np.log(np.array(p))))
     if math.isfinite(bound(np.log(np.array(start)))):
+        from scipy.optimize import minimize  # here: importing designer does not load scipy.optimize
+
         minimize(bound, np.log(np.array(start)), method="Nelder-Mead",
                  options={"xatol": 1e-3, "fatol": 1e-6, "maxfev": 80})
     if not best:

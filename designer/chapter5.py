@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import direct
 
 from designer import delay_lmis
 from designer.characteristic import spectral_abscissa, stability_intervals
@@ -200,6 +199,8 @@ def search(case: str, bounds: dict[str, tuple[float, float]], weights: tuple[flo
         if on_eval is not None:
             on_eval(len(log), best[0])
         return value
+
+    from scipy.optimize import direct  # here: importing designer does not load scipy.optimize
 
     start = time.perf_counter()
     try:

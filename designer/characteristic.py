@@ -24,8 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
-from scipy.optimize import brentq
 
 from designer.errors import InputError
 
@@ -65,6 +63,8 @@ def _unit_circle_roots(a0: np.ndarray, a1: np.ndarray) -> np.ndarray:
     c1 = np.kron(a0, eye_n) + np.kron(eye_n, a0)
     nn = n * n
     eye, zero = np.eye(nn), np.zeros((nn, nn))
+    import scipy.linalg as sla  # here, not at the top: loading a scenario or the simulator skips scipy
+
     zs = sla.eig(np.block([[zero, eye], [-c0, -c1]]), np.block([[eye, zero], [zero, c2]]), right=False)
     return np.array([z for z in zs if np.isfinite(z) and abs(abs(z) - 1.0) <= 1e-5])
 
@@ -108,6 +108,8 @@ def _refine(a0: np.ndarray, a1: np.ndarray, phi: float, mu: complex, scale: floa
         ev = np.linalg.eigvals(a0 + np.exp(1j * ph) * a1)
         return complex(ev[np.argmin(np.abs(ev - mu))])
 
+    from scipy.optimize import brentq
+
     for step in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3):  # widen the bracket: repeated roots lose digits
         lo, hi = phi - step, phi + step
         if tracked(lo).real * tracked(hi).real < 0:
@@ -123,6 +125,9 @@ def _refine(a0: np.ndarray, a1: np.ndarray, phi: float, mu: complex, scale: floa
 def _touch_point(a0: np.ndarray, a1: np.ndarray, phi: float, mu: complex) -> float:
     """Where d Re mu / d phi = 0 near phi, from the eigenvalue derivative
     d mu / d phi = w^H (j e^{j phi} A1) v / (w^H v); phi itself if no sign change is bracketed."""
+
+    import scipy.linalg as sla
+    from scipy.optimize import brentq
 
     def slope(ph: float) -> float:
         z = np.exp(1j * ph)
@@ -146,6 +151,8 @@ def _direction(a0: np.ndarray, a1: np.ndarray, omega: float, phi: float, scale: 
     With right and left eigenvectors V, W of M = A0 + z A1 for the eigenvalue s (m of them for a
     repeated root), each root moves as ds/dtau = -c s / (1 + c tau), c an eigenvalue of
     z (W^H V)^-1 W^H A1 V; the sign of Re ds/dtau is that of Re(-1 / (c s)), independent of tau."""
+    import scipy.linalg as sla
+
     z, s = np.exp(1j * phi), 1j * omega
     vals, left, right = sla.eig(a0 + z * a1, left=True, right=True)
     near = np.flatnonzero(np.abs(vals - s) <= 1e-6 * scale)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from designer import arrays, costs, graphs
+from designer import arrays, graphs
 from designer.bisection import DelayBound
 from designer.characteristic import is_hurwitz
 from designer.delay_bounds import DELAY_METHODS, ExactMargin, NetworkDelayBounds, network_delay_bounds
@@ -138,6 +138,8 @@ class DistributedLqrDesign:
 def _costs(spec: Chapter3Spec, k: np.ndarray, phi: np.ndarray, spec_l: graphs.Spectrum,
            stable: bool) -> tuple[float, float, float | None]:
     """Trace(Ps) (3.132), Trace(P*) (3.130) and Trace(Pk) (3.133), per Laplacian mode."""
+    from designer import costs  # scipy.linalg: imported by a design, not by loading a scenario
+
     a, b, q1, q2, r = spec.A, spec.B, spec.Q1, spec.Q2, spec.R
     vals, mult = spec_l.values, spec_l.multiplicities
     delta = graphs.max_degree(spec.laplacian)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from designer.errors import DesignError
 
@@ -71,6 +70,8 @@ class NodeLqr:
 
 def node_lqr(a: np.ndarray, b: np.ndarray, q1: np.ndarray, r: np.ndarray) -> NodeLqr:
     """Solve (3.15) with scipy.linalg.solve_continuous_are and build T-hat (3.16)."""
+    import scipy.linalg as sla  # here: scenario validation imports this module without needing it
+
     n, m = b.shape
     try:
         p = sla.solve_continuous_are(a, b, q1, r)
