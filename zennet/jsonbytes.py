@@ -46,14 +46,25 @@ def _non_finite(doc) -> bool:
     stack = [doc]
     while stack:
         item = stack.pop()
+        kind = type(item)
+        if kind in _SCALARS:
+            continue
         if isinstance(item, float):
             if not math.isfinite(item):
                 return True
         elif isinstance(item, dict):
             stack.extend(item.values())
         elif isinstance(item, (list, tuple)):
+            try:  # a list of numbers (a state vector) in one call: finite sum, finite terms
+                if math.isfinite(math.fsum(item)):
+                    continue
+            except (TypeError, ValueError, OverflowError):  # not numbers, inf - inf, overflow
+                pass
             stack.extend(item)
     return False
+
+
+_SCALARS = frozenset((int, bool, str, type(None)))
 
 
 def loads(data: bytes | str):
