@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from designer.simulator import Trajectory
 
-from designer.simulator import Trajectory  # noqa: E402
+
+def _subplots(*grid: int, **kw):
+    """(figure, axes) drawn with Agg: a bare Figure, without pyplot's global state or its import."""
+    fig = Figure(figsize=kw.pop("figsize"))
+    return fig, fig.subplots(*grid, **kw)
 
 
 def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, title: str,
@@ -20,7 +23,7 @@ def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, tit
     out = []
     n_agents = traj.x.shape[1]
     if len(positions) >= 2:
-        fig, ax = plt.subplots(figsize=(6, 6))
+        fig, ax = _subplots(figsize=(6, 6))
         for i in range(n_agents):
             p = traj.x[:, i, positions[:2]]
             ax.plot(p[:, 0], p[:, 1], label=f"agent {i}")
@@ -30,7 +33,7 @@ def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, tit
         ax.legend(fontsize="small")
         out.append(_save(fig, outdir / "paths.png"))
     if targets is not None and len(positions) >= 2:
-        fig, ax = plt.subplots(figsize=(6, 6))
+        fig, ax = _subplots(figsize=(6, 6))
         final = traj.x[-1][:, positions[:2]]
         ring = np.vstack([targets, targets[:1]])
         ax.plot(ring[:, 0], ring[:, 1], "k:", label="desired formation")
@@ -43,7 +46,7 @@ def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, tit
         ax.axis("equal")
         ax.legend(fontsize="small")
         out.append(_save(fig, outdir / "formation.png"))
-    fig, axes = plt.subplots(len(positions), 1, figsize=(8, 2.5 * len(positions)), sharex=True, squeeze=False)
+    fig, axes = _subplots(len(positions), 1, figsize=(8, 2.5 * len(positions)), sharex=True, squeeze=False)
     for row, idx in enumerate(positions):
         for i in range(n_agents):
             axes[row, 0].plot(traj.t, traj.x[:, i, idx], label=f"agent {i}")
@@ -54,7 +57,7 @@ def trajectory_figures(traj: Trajectory, positions: list[int], outdir: Path, tit
     out.append(_save(fig, outdir / "positions.png"))
     m = traj.u.shape[2]
     for j in range(m):
-        fig, ax = plt.subplots(figsize=(8, 3))
+        fig, ax = _subplots(figsize=(8, 3))
         for i in range(n_agents):
             ax.plot(traj.t, traj.u[:, i, j], label=f"agent {i}")
         ax.set(xlabel="t [s]", ylabel=f"u[{j}]", title=f"{title}: control effort, input {j}")
@@ -67,7 +70,7 @@ def sweep_plot(curve: dict, path: Path) -> Path:
     """Fig. 3.22: J against tau, with and without relative information, and the exact margin."""
     taus = np.array([r["tau"] for r in curve["rows"]])
     costs = np.array([np.nan if r["cost"] is None else r["cost"] for r in curve["rows"]])
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     ax.plot(taus, costs, "o-", label="with relative information")
     ax.axhline(curve["cost_without_relative"], linestyle=":", color="k", label="without relative information")
     margin = curve["exact_margin"]
@@ -82,9 +85,13 @@ def sweep_plot(curve: dict, path: Path) -> Path:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+    """Fixed margins in inches (room for a title, tick labels and axis labels) instead of
+    tight_layout, whose extra text layout pass took a third of the drawing time."""
+    width, height = fig.get_size_inches()
+    rows = len({ax.get_subplotspec().rowspan.start for ax in fig.axes})
+    fig.subplots_adjust(left=0.85 / width, right=1 - 0.2 / width, bottom=0.55 / height,
+                        top=1 - 0.4 / height, hspace=0.3 / max(rows, 1) * rows)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -94,7 +101,7 @@ def live_sweep_plot(doc: dict, curves: dict | None, path: Path) -> Path:
     loop the agents run, and vertical lines at the margins and the certified bounds."""
     rows = doc["points"]
     axis = rows[0]["axis"] if rows else (doc["axis"] or "tau")
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = _subplots(figsize=(8, 4.5))
     if curves is not None and axis == "tau":
         ax.plot(curves["tau"], curves["continuous"], "-", color="0.35", lw=1.2, label="continuous loop (exact)")
         ax.plot(curves["tau"], curves["sampled"], "-", color="tab:orange", lw=1.2, drawstyle="steps-mid",

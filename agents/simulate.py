@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.figure_worker import FigureWorker
 from agents.designs import DesignedLaw, load_design, run_design, write_design
 from agents.methods import family
 from agents.recording import McapRecorder
@@ -159,27 +161,16 @@ def sweep(scenario: Scenario, design: DesignedLaw, taus: np.ndarray, say) -> dic
             "exact_margin": design.exact_margin, "crossover_tau": crossover, "rows": rows}
 
 
-def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
-         duration: float | None, sweep_spec: str | None, figures: bool, say, every_step: bool = False) -> dict:
-    outdir.mkdir(parents=True, exist_ok=True)
-    scenario.copy_data_files(outdir)
-    design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
-    write_design(outdir / "design.json", design.document)
-    if sweep_spec is not None:
-        taus = parse_sweep(sweep_spec)
-        say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
-        curve = sweep(scenario, design, taus, say)
-        (outdir / "sweep.json").write_text(json.dumps(curve, indent=2) + "\n")
-        if figures:
-            from agents import figures as fig
-
-            fig.sweep_plot(curve, outdir / "sweep.png")
-        say(f"crossover (relative information stops paying off): {curve['crossover_tau']} s; "
-            f"exact margin {design.exact_margin:.4f} s")
-        return curve
+def _reference_run(scenario: Scenario, design: DesignedLaw, outdir: Path, tau: float | None,
+                   duration: float | None, every_step: bool, worker: FigureWorker | None) -> dict:
+    """The run, its figures handed to ``worker``, the baseline, trajectory.mcap and summary.json."""
     start = time.perf_counter()
     traj = run(scenario, design, relative=True, tau=tau, duration=duration)
     sim_seconds = time.perf_counter() - start
+    if worker is not None:
+        pos = list(scenario.agent.positions)
+        targets = None if design.targets is None else design.targets[:, pos[:2]]
+        worker.draw("trajectory_figures", traj, pos, outdir, scenario.name, targets)
     summary = score(scenario, design, traj)
     applied = tau if tau is not None else design.design_tau
     summary.update({
@@ -197,10 +188,38 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
         summary["final_formation"] = traj.x[-1][:, list(scenario.agent.positions)].tolist()
     record(outdir / "trajectory.mcap", scenario, design, traj, run_id=f"{scenario.name}-sim", every_step=every_step)
     (outdir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
+         duration: float | None, sweep_spec: str | None, figures: bool, say, every_step: bool = False) -> dict:
+    outdir.mkdir(parents=True, exist_ok=True)
+    scenario.copy_data_files(outdir)
+    if sweep_spec is not None:
+        return _delay_sweep(scenario, outdir, design_file, sweep_spec, figures, say)
+    with contextlib.ExitStack() as stack:
+        worker = stack.enter_context(FigureWorker()) if figures else None
+        design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
+        write_design(outdir / "design.json", design.document)
+        summary = _reference_run(scenario, design, outdir, tau, duration, every_step, worker)
+        if worker is not None:
+            worker.wait()
+    return summary
+
+
+def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, sweep_spec: str, figures: bool,
+                 say) -> dict:
+    """``--sweep-delay``: Fig. 3.22's curve, sweep.json and sweep.png."""
+    design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
+    write_design(outdir / "design.json", design.document)
+    taus = parse_sweep(sweep_spec)
+    say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
+    curve = sweep(scenario, design, taus, say)
+    (outdir / "sweep.json").write_text(json.dumps(curve, indent=2) + "\n")
     if figures:
         from agents import figures as fig
 
-        pos = list(scenario.agent.positions)
-        targets = None if design.targets is None else design.targets[:, pos[:2]]
-        fig.trajectory_figures(traj, pos, outdir, scenario.name, targets)
-    return summary
+        fig.sweep_plot(curve, outdir / "sweep.png")
+    say(f"crossover (relative information stops paying off): {curve['crossover_tau']} s; "
+        f"exact margin {design.exact_margin:.4f} s")
+    return curve

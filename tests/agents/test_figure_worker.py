@@ -1,0 +1,36 @@
+"""The forked figure process: its result and its errors come back to the parent."""
+
+import numpy as np
+import pytest
+
+from agents.figure_worker import FigureWorker
+from designer.simulator import Trajectory
+
+
+def _trajectory() -> Trajectory:
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.stack([np.outer(np.exp(-t), [1.0, 0.0, -1.0, 0.0]), np.outer(np.exp(-t), [0.0, 1.0, 0.0, 1.0])], axis=1)
+    return Trajectory(t=t, x=x, u=x[:, :, :2], z=x, tau=np.zeros_like(t))
+
+
+def test_the_figures_drawn_in_the_child_are_written(tmp_path):
+    with FigureWorker() as worker:
+        worker.draw("trajectory_figures", _trajectory(), [0, 2], tmp_path, "two agents", None)
+        paths = worker.wait()
+    assert sorted(p.name for p in paths) == ["control_0.png", "control_1.png", "paths.png", "positions.png"]
+    assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+
+
+def test_an_error_in_the_child_is_raised_in_the_parent_as_itself(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with FigureWorker() as worker:
+        worker.draw("trajectory_figures", _trajectory(), [0, 2], blocker, "x", None)
+        with pytest.raises(OSError):
+            worker.wait()
+
+
+def test_leaving_without_waiting_stops_the_child():
+    with FigureWorker() as worker:
+        proc = worker._proc
+    assert not proc.is_alive() and proc.exitcode is not None
