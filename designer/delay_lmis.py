@@ -79,10 +79,12 @@ def implicit(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:
         big[2][2] = -inv_tau * y1
         positive.append(-sym_bmat(big, [n, n, n]))
 
-    def set_tau(value: float) -> None:
-        tau.value, inv_tau.value = value, 1.0 / value
+    system = StrictLmiSystem(positive)
 
-    return DelayLmi(StrictLmiSystem(positive), set_tau)
+    def set_tau(value: float) -> None:
+        system.set({tau: value, inv_tau: 1.0 / value})
+
+    return DelayLmi(system, set_tau)
 
 
 def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> DelayLmi:
@@ -141,18 +143,19 @@ def discretized(a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> 
         positive.append(sym_bmat(lmi2, [n] * k2))
 
     state = {"a0": np.asarray(a0, float), "a1s": [np.asarray(m, float) for m in a1s]}
+    system = StrictLmiSystem(positive)
 
     def set_tau(value: float) -> None:
         hv = value / npart
-        h.value, inv_h.value, hr.value = hv, 1.0 / hv, hv / 2.0
-        a0p.value, ha0t.value = state["a0"], (hv / 2.0) * state["a0"].T
+        values = {h: hv, inv_h: 1.0 / hv, hr: hv / 2.0, a0p: state["a0"], ha0t: (hv / 2.0) * state["a0"].T}
         for par, hpar, m in zip(a1p, ha1t, state["a1s"]):
-            par.value, hpar.value = m, (hv / 2.0) * m.T
+            values[par], values[hpar] = m, (hv / 2.0) * m.T
+        system.set(values)
 
     def set_system(new_a0: np.ndarray, new_a1s: Sequence[np.ndarray]) -> None:
         state["a0"], state["a1s"] = np.asarray(new_a0, float), [np.asarray(m, float) for m in new_a1s]
 
-    return DelayLmi(StrictLmiSystem(positive), set_tau, set_system)
+    return DelayLmi(system, set_tau, set_system)
 
 
 def descriptor(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:
@@ -182,10 +185,12 @@ def descriptor(a0: np.ndarray, a1s: Sequence[np.ndarray]) -> DelayLmi:
         bound[1][1], bound[1][2], bound[2][2] = z1, z2, z3
         positive.append(sym_bmat(bound, [n, n, n]))
 
-    def set_tau(value: float) -> None:
-        tau.value = value
+    system = StrictLmiSystem(positive)
 
-    return DelayLmi(StrictLmiSystem(positive), set_tau)
+    def set_tau(value: float) -> None:
+        system.set({tau: value})
+
+    return DelayLmi(system, set_tau)
 
 
 def build(method: str, a0: np.ndarray, a1s: Sequence[np.ndarray], n_parts: int = 1) -> DelayLmi:

@@ -25,6 +25,7 @@ unstable without delay). An UNKNOWN is never reported as a bound.
 from __future__ import annotations
 
 import enum
+import functools
 import time
 import warnings
 from dataclasses import dataclass
@@ -113,6 +114,19 @@ class StrictLmiSystem:
         cons.append(sum(cp.trace(f) for f in self._positive) <= 1)  # normalisation: bounds t
         self.problem = cp.Problem(cp.Maximize(self._t), cons)
         self.feasible_eig = feasible_eig
+        self._values: dict = {}  # Parameter -> value for the next check
+        self._program = None  # cvxpy's compiled (parametrized) cone program, after the first check
+
+    def set(self, values: dict) -> None:
+        """Parameter values for the next check ({cvxpy Parameter: array-like}). The first check
+        sets them through cvxpy, which validates them, and compiles; later checks apply them to the
+        compiled program directly."""
+        self._values.update((par, np.asarray(value, float)) for par, value in values.items())
+
+    def set_cvxpy_values(self) -> None:
+        """Give every cvxpy Parameter its current value (validated), e.g. for ``problem.solve()``."""
+        for par, value in self._values.items():
+            par.value = value
 
     @property
     def size(self) -> int:
@@ -134,7 +148,7 @@ class StrictLmiSystem:
         cvxpy's unpacking of the solution, half of a small check's time, is skipped."""
         start = time.perf_counter()
         try:
-            data, _, _ = self.problem.get_problem_data(SOLVER)
+            data = self.problem_data()
             solution = _clarabel(data)
         except (cp.error.SolverError, ValueError, RuntimeError) as exc:  # numerical breakdown: not a verdict
             return LmiCheck(Verdict.UNKNOWN, None, f"solver error: {exc}", time.perf_counter() - start)
@@ -147,6 +161,17 @@ class StrictLmiSystem:
         if t > 0 and self._certified(data, x, t):  # a verified point proves feasibility, whatever the status
             return LmiCheck(Verdict.FEASIBLE, t, status, seconds)
         return LmiCheck(Verdict.UNKNOWN, t, status, seconds)
+
+    def problem_data(self) -> dict:
+        """Clarabel's data (c, A, b, dims) at the current parameter values: cvxpy's
+        ``get_problem_data`` on the first call, afterwards :class:`_AffineData` on what it compiled
+        (the same arrays, to the bit, without validating each value or re-running cvxpy's chain)."""
+        if self._program is None:
+            self.set_cvxpy_values()
+            data, _, _ = self.problem.get_problem_data(SOLVER)
+            self._program = _AffineData(data["param_prob"], data)
+            return data
+        return self._program(self._values)
 
     def _certified(self, data: dict, x: np.ndarray, t: float) -> bool:
         """Independent check of the returned point: every F_k(x*) is positive definite, with
@@ -163,17 +188,63 @@ class StrictLmiSystem:
         return True
 
 
+class _AffineData:
+    """Clarabel's (c, A, b) as the affine function of the parameters that cvxpy compiled for a DPP
+    problem: its reduced tensor times the parameter vector gives the data of A and b in one
+    sparse product, laid out by cvxpy's own CSC structure. This is what cvxpy's
+    ``ParamConeProg.apply_parameters`` and ``ConicSolver.apply`` compute, without the column
+    slicing and the conversions around it; tests/designer/test_lmi.py holds it to cvxpy's data
+    bit for bit. The objective (max t) has no parameter, so c is the first call's."""
+
+    def __init__(self, program, first: dict) -> None:
+        from cvxpy.cvxcore.python import canonInterface
+
+        self._vector = canonInterface.get_parameter_vector
+        self.program = program
+        program.reduced_A.cache(False)
+        indices, indptr, shape = program.reduced_A.problem_data_index
+        n = shape[1] - 1  # the last column is the offset b
+        self._cut = int(indptr[n])
+        self._a_index = (indices[:self._cut], indptr[:n + 1])
+        self._b_rows = indices[self._cut:]
+        self._shape = (shape[0], n)
+        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
+
+        self._c, self._dims = first["c"], first["dims"]
+        self._cones = dims_to_solver_cones(self._dims)
+        self._params = {par.id: par for par in program.parameters}
+
+    def __call__(self, values: dict) -> dict:
+        import scipy.sparse as sp
+
+        prog = self.program
+        by_id = {i: values[par] for i, par in self._params.items()}
+        vec = self._vector(prog.total_param_size, prog.param_id_to_col, prog.param_id_to_size, by_id.__getitem__)
+        flat = prog.reduced_A.reduced_mat @ vec
+        b = np.zeros(self._shape[0])
+        b[self._b_rows] = flat[self._cut:]
+        a = sp.csc_array((-flat[:self._cut], *self._a_index), shape=self._shape)
+        return {"c": self._c, "A": a, "b": b, "dims": self._dims, "cones": self._cones}
+
+
 def unsvec(v: np.ndarray, k: int) -> np.ndarray:
     """The symmetric k x k matrix of Clarabel's PSD triangle: the upper triangle column by column,
     off-diagonal entries scaled by sqrt(2)."""
+    rows, cols, diagonal = _triangle(k)
     out = np.zeros((k, k))
-    iu = np.triu_indices(k)
-    order = np.lexsort((iu[0], iu[1]))  # column-major: by column, then row
-    rows, cols = iu[0][order], iu[1][order]
-    vals = np.where(rows == cols, v, v / np.sqrt(2.0))
+    vals = np.where(diagonal, v, v / np.sqrt(2.0))
     out[rows, cols] = vals
     out[cols, rows] = vals
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _triangle(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows, columns and diagonal mask of the svec triangle, column by column."""
+    iu = np.triu_indices(k)
+    order = np.lexsort((iu[0], iu[1]))  # column-major: by column, then row
+    rows, cols = iu[0][order], iu[1][order]
+    return rows, cols, rows == cols
 
 
 def _status(name: str) -> str:
@@ -188,14 +259,29 @@ def _clarabel(data: dict):
     quiet, ``SOLVER_OPTIONS``)."""
     import clarabel
     import scipy.sparse as sp
+
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
 
     q = data["c"]
+    cones = data.get("cones") or dims_to_solver_cones(data["dims"])
+    return clarabel.DefaultSolver(_zero_objective(q.size), q, sp.csc_array(data["A"]), data["b"], cones,
+                                  _settings()).solve()
+
+
+@functools.lru_cache(maxsize=1)
+def _settings():
+    """One settings object for every solve (each solver copies it)."""
+    import clarabel
+
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     for key, value in SOLVER_OPTIONS.items():
         setattr(settings, key, value)
-    p = sp.csc_array((q.size, q.size))
-    solver = clarabel.DefaultSolver(p, q, sp.csc_array(data["A"]), data["b"], dims_to_solver_cones(data["dims"]),
-                                    settings)
-    return solver.solve()
+    return settings
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_objective(size: int):
+    import scipy.sparse as sp
+
+    return sp.csc_array((size, size))

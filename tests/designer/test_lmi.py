@@ -19,6 +19,7 @@ def test_the_direct_solve_is_cvxpys_solve_to_the_bit(method, n_parts):
     test = delay_lmis.build(method, GKC_A0, [GKC_A1], n_parts)
     for tau in (0.5, 3.0, 6.1, 8.0):
         res = test.check(tau)
+        test.system.set_cvxpy_values()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             test.system.problem.solve(solver=SOLVER, warm_start=False, **SOLVER_OPTIONS)  # a fresh Clarabel
@@ -26,6 +27,29 @@ def test_the_direct_solve_is_cvxpys_solve_to_the_bit(method, n_parts):
         by_cvxpy = t > 0 and all(np.linalg.eigvalsh(0.5 * (f.value + f.value.T))[0] > 1e-9
                                  for f in test.system._positive)
         assert res.margin == t and (res.verdict is Verdict.FEASIBLE) == by_cvxpy, (tau, res, t)
+
+
+@pytest.mark.parametrize("method,n_parts", [("discretized", 1), ("discretized", 3), ("implicit", 1), ("descriptor", 1)])
+def test_the_compiled_data_is_cvxpys_problem_data_to_the_bit(method, n_parts):
+    """After the first check the data come from the compiled affine map, not from cvxpy: the
+    same c, A (values and CSC structure) and b at new parameter values."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    test = delay_lmis.build(method, GKC_A0, [GKC_A1], n_parts)
+    test.check(1.0)  # compiles through cvxpy
+    for _ in range(4):
+        if method == "discretized":
+            test.set_system(rng.normal(size=(2, 2)), [rng.normal(size=(2, 2))])
+        test._set_tau(float(rng.uniform(0.05, 5.0)))
+        mine = test.system.problem_data()
+        test.system.set_cvxpy_values()
+        ref, _, _ = test.system.problem.get_problem_data(SOLVER)
+        a, a_ref = mine["A"], sp.csc_array(ref["A"])
+        assert a.shape == a_ref.shape
+        for got, want in ((a.indptr, a_ref.indptr), (a.indices, a_ref.indices), (a.data, a_ref.data),
+                          (mine["b"], ref["b"]), (mine["c"], ref["c"])):
+            assert np.array_equal(got, want)
 
 
 def test_unsvec_reads_clarabels_triangle():
