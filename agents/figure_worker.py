@@ -7,17 +7,27 @@ import multiprocessing
 import pickle
 import signal
 
+from designer.errors import ZennetError
+
+
+class FigureError(ZennetError, RuntimeError):
+    """The figure process died or failed with an error that could not be sent back."""
+
+    label = "figures failed"
+    exit_code = 1
+
 
 class FigureWorker:
     """Start it before the work whose result is drawn; :meth:`draw` hands the child one call of
     :mod:`agents.figures` and :meth:`wait` returns its result or raises its error (an OSError
     stays one, for the command line's one-line report). Leaving the ``with`` block without
-    :meth:`wait` stops the child; Ctrl-C reaches the parent only."""
+    :meth:`wait` stops the child (at once if it is still waiting for work, else it is killed after
+    a second); Ctrl-C reaches the parent only."""
 
     def __init__(self) -> None:
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child,), daemon=True, name="zennet-figures")
+        self._proc = ctx.Process(target=_serve, args=(child, self._conn), daemon=True, name="zennet-figures")
         self._proc.start()
         child.close()
 
@@ -25,27 +35,35 @@ class FigureWorker:
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._proc.join()
-        self._conn.close()
+        self._conn.close()  # a child still waiting for work reads end-of-file and returns
+        self._proc.join(timeout=1.0)
+        if self._proc.is_alive():  # still drawing: stop it
+            self._proc.kill()
+            self._proc.join()
 
     def draw(self, function: str, *args) -> None:
-        self._conn.send((function, args))
+        try:
+            self._conn.send((function, args))
+        except (BrokenPipeError, ConnectionError):
+            pass  # the child is gone: wait() says so
 
     def wait(self):
         try:
             status, value = self._conn.recv()
-        except EOFError:
-            raise RuntimeError(f"the figure process died (exit code {self._proc.exitcode})") from None
+        except (EOFError, ConnectionError):
+            self._proc.join()
+            raise FigureError(f"the figure process died (exit code {self._proc.exitcode}); the run's other "
+                              "files are written, --no-figures skips the figures") from None
         self._proc.join()
         if status != "ok":
             raise value
         return value
 
 
-def _serve(conn) -> None:
+def _serve(conn, parent_end) -> None:
+    parent_end.close()  # the fork's copy: with it open, the parent's close would not reach recv
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops this child
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the handlers of the process it forked from
     from agents import figures  # the import that overlaps the parent's work
 
     try:
@@ -58,4 +76,4 @@ def _serve(conn) -> None:
         try:
             conn.send(("error", exc))
         except (pickle.PicklingError, TypeError, AttributeError):
-            conn.send(("error", RuntimeError(f"drawing the figures failed: {type(exc).__name__}: {exc}")))
+            conn.send(("error", FigureError(f"{type(exc).__name__}: {exc}")))

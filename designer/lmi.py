@@ -197,8 +197,12 @@ class _AffineData:
     bit for bit. The objective (max t) has no parameter, so c is the first call's."""
 
     def __init__(self, program, first: dict) -> None:
+        import scipy.sparse as sp
         from cvxpy.cvxcore.python import canonInterface
+        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
 
+        if sp.csc_array(program.q)[:, :-1].nnz:  # columns: the parameters, then the constant
+            raise ValueError("the objective depends on a parameter: the compiled c cannot be reused")
         self._vector = canonInterface.get_parameter_vector
         self.program = program
         program.reduced_A.cache(False)
@@ -208,8 +212,6 @@ class _AffineData:
         self._a_index = (indices[:self._cut], indptr[:n + 1])
         self._b_rows = indices[self._cut:]
         self._shape = (shape[0], n)
-        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
-
         self._c, self._dims = first["c"], first["dims"]
         self._cones = dims_to_solver_cones(self._dims)
         self._params = {par.id: par for par in program.parameters}

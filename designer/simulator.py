@@ -187,13 +187,8 @@ def simulate_law(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: n
                       links=tuple(map(tuple, net.links.tolist())))
 
 
-@dataclass
 class _Record:
     """Inputs, relative information and delays at every grid point."""
-
-    u: np.ndarray
-    z: np.ndarray
-    tau: np.ndarray
 
     def __init__(self, steps: int, n_agents: int, m: int, n: int, shared: bool, n_links: int) -> None:
         self.u = np.zeros((steps + 1, n_agents, m))
@@ -266,13 +261,12 @@ class _Rk4:
         for k in range(steps):
             x = hist.hd[k + 1, 0] = x @ p + cq
         xs = hist.hd[:, 0]
-        w = self.offsets @ self.bt
-        hist.hd[:, 1] = xs @ self.m_x + w
-        rec.u[:] = self.law.with_state(xs, self.law.delayed_part(np.zeros_like(xs), None, self.offsets))
+        hist.hd[:, 1] = xs @ self.m_x + self.offsets @ self.bt
         for k in range(steps + 1):
             hist.complete = k - 1
             _, rec.z[k], rec.tau[k] = net.delayed(k * dt, xs[k])
         hist.complete = steps - 1
+        rec.u[:] = self.law.input(xs, rec.z, None, self.offsets)
 
 
 def simulate(design, x0, duration: float, *, tau: float | None = None, delay: DelayInput | None = None,

@@ -34,3 +34,26 @@ def test_leaving_without_waiting_stops_the_child():
     with FigureWorker() as worker:
         proc = worker._proc
     assert not proc.is_alive() and proc.exitcode is not None
+
+
+def test_a_child_that_dies_is_one_error_naming_the_way_out(tmp_path):
+    from agents.figure_worker import FigureError
+
+    with FigureWorker() as worker:
+        worker.draw("trajectory_figures", _trajectory(), [0, 2], tmp_path, "x", None)
+        worker._proc.kill()
+        with pytest.raises(FigureError, match="--no-figures"):
+            worker.wait()
+
+
+def test_the_child_stops_even_where_the_parent_catches_sigterm():
+    """A process that installed a SIGTERM handler (the agents do) must not leave a child waiting."""
+    import signal
+
+    previous = signal.signal(signal.SIGTERM, lambda *_: None)
+    try:
+        with FigureWorker() as worker:
+            proc = worker._proc
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert not proc.is_alive()
