@@ -199,19 +199,24 @@ def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float 
         return _delay_sweep(scenario, outdir, design_file, sweep_spec, figures, say)
     with contextlib.ExitStack() as stack:
         worker = stack.enter_context(FigureWorker()) if figures else None
-        design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
-        write_design(outdir / "design.json", design.document)
+        design = _design(scenario, outdir, design_file, say)
         summary = _reference_run(scenario, design, outdir, tau, duration, every_step, worker)
         if worker is not None:
             worker.wait()
     return summary
 
 
+def _design(scenario: Scenario, outdir: Path, design_file: Path | None, say) -> DesignedLaw:
+    """The design given (``--design``) or made now, written to the output's design.json."""
+    design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
+    write_design(outdir / "design.json", design.document)
+    return design
+
+
 def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, sweep_spec: str, figures: bool,
                  say) -> dict:
     """``--sweep-delay``: Fig. 3.22's curve, sweep.json and sweep.png."""
-    design = load_design(design_file, scenario) if design_file else design_on_the_fly(scenario, say)
-    write_design(outdir / "design.json", design.document)
+    design = _design(scenario, outdir, design_file, say)
     taus = parse_sweep(sweep_spec)
     say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
     curve = sweep(scenario, design, taus, say)
