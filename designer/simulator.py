@@ -12,7 +12,8 @@ Delayed values between grid points come from cubic Hermite interpolation of the 
 derivatives (fourth-order accurate, like RK4 itself); before t = 0 the history is x(theta) = x(0).
 Where tau(t) < dt (a time-varying delay touching 0, e.g. Fig. 4.14's 0.05 + 0.05 cos t) the delayed
 point falls inside the step being computed; it is then extrapolated from the last completed step's
-cubic, over at most one step. One step updates all agents at once (numpy).
+cubic, over at most one step. One step updates all agents at once (numpy); with a shared delay of
+at least one step, the delayed terms of the next floor(tau_min / dt) steps are computed together.
 """
 
 from __future__ import annotations
@@ -104,6 +105,24 @@ class _History:
             return self.hd[k, 0]
         return (_hermite_weights(s, self.dt) @ self._pairs[2 * k:2 * k + 4]).reshape(self.shape)
 
+    def at_times(self, theta: np.ndarray, complete: np.ndarray) -> np.ndarray:
+        """All agents at each time ``theta[e]``, as :meth:`at` gives them when ``complete[e]`` is
+        the last complete grid point: (E, N, n), for stored steps only (no extrapolation)."""
+        u = theta / self.dt
+        k = np.floor(u).astype(int)
+        beyond = k + 1 > complete
+        k = np.where(beyond, complete - 1, k)
+        s = u - k
+        on_grid = ~beyond & (s < 1e-12)
+        k = np.maximum(k, 0)
+        s2, s3 = s * s, s * s * s
+        weights = np.stack([2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * self.dt, -2 * s3 + 3 * s2, (s3 - s2) * self.dt], 1)
+        rows = 2 * k[:, None] + np.arange(4)
+        out = np.matmul(weights[:, None, :], self._pairs[rows]).reshape((len(theta),) + self.shape)
+        out[on_grid] = self.hd[k[on_grid], 0]
+        out[theta <= 0.0] = self.hd[0, 0]
+        return out
+
     def at_each(self, theta: np.ndarray, agents: np.ndarray) -> np.ndarray:
         """Agent ``agents[e]`` at time ``theta[e]`` for every e (vectorised, extrapolating like ``at``)."""
         theta = np.maximum(theta, 0.0)
@@ -133,6 +152,21 @@ class _Network:
         self.lap = lap
         self.links = np.array(delay.links, dtype=int).reshape(-1, 2)
         self.agents = np.arange(laplacian.shape[0])
+
+    def block(self, dt: float) -> int:
+        """How many steps can be taken from one batch of delayed terms: with a shared delay of at
+        least a step, every delayed time of the next floor(tau_min / dt) steps is already stored
+        (0: the delay is per link, or shorter than a step)."""
+        if self.delay.shared is None or self.delay.tau_min < dt:
+            return 0
+        return int(np.floor(self.delay.tau_min / dt * (1.0 - 1e-9)))
+
+    def delayed_at(self, times: np.ndarray, complete: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`delayed` at many times of a shared delay at once, ``complete[e]`` the last
+        complete grid point at ``times[e]``: (own delayed states, z, delays), stacked."""
+        tau = np.array([float(self.delay.shared(t)) for t in times])
+        xd = self.hist.at_times(times - tau, complete)
+        return xd, np.matmul(self.lap, xd), tau
 
     def delayed(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
         """(own delayed state, z, applied delay) at time t for current state x."""
@@ -179,7 +213,9 @@ def simulate_law(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: n
     net = _Network(hist, laplacian, delay, law.uses_own)
     rec = _Record(steps, n_agents, b.shape[1], n, delay.shared is not None, len(net.links))
     step = _Rk4(a, b, law, law.offsets if law.offsets is not None else np.zeros((n_agents, b.shape[1])))
-    if law.uses_own or np.any(law.G):
+    if (law.uses_own or np.any(law.G)) and net.block(dt) > 0 and not hasattr(net.lap, "tocsr"):
+        step.blocks(hist, net, rec, steps, dt, net.block(dt))
+    elif law.uses_own or np.any(law.G):
         step.delayed(hist, net, rec, steps, dt, delay.tau_max > 0.0)
     else:
         step.undelayed(hist, net, rec, steps, dt)
@@ -246,6 +282,42 @@ class _Rk4:
             x = hist.hd[k + 1, 0] = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         hist.complete = steps - 1
         hist.hd[steps, 1] = record(steps, x)
+
+    def blocks(self, hist: _History, net: _Network, rec: _Record, steps: int, dt: float, block: int) -> None:
+        """:meth:`delayed` for a shared delay of at least ``block`` steps: once a batch's first
+        grid point is stored, the delayed terms of its ``block`` steps' stages (t + dt/2 and
+        t + dt) all read stored history, so they are computed in a few array operations and only
+        the RK4 stages run step by step."""
+        law, offsets, bt, m_x = self.law, self.offsets, self.bt, self.m_x
+        half = 0.5 * dt
+        x = hist.hd[0, 0]
+        hist.complete = -1
+        xd, rec.z[0], rec.tau[0] = net.delayed(0.0, x)
+        w_grid = np.zeros_like(rec.u)  # the delayed part of u at every grid point
+        w_grid[0] = law.delayed_part(rec.z[0], xd, offsets)
+        wb_next = w_grid[0] @ bt
+        for k0 in range(0, steps, block):
+            kb = min(block, steps - k0)
+            ks = np.arange(k0, k0 + kb)
+            k1 = hist.hd[k0, 1] = x @ m_x + wb_next
+            xd, z, tau = net.delayed_at(np.concatenate([ks * dt + half, (ks + 1) * dt]), np.concatenate([ks, ks]))
+            w = law.delayed_part(z, xd, offsets)
+            wb = w @ bt
+            rec.z[k0 + 1:k0 + kb + 1], rec.tau[k0 + 1:k0 + kb + 1], w_grid[k0 + 1:k0 + kb + 1] = z[kb:], tau[kb:], w[kb:]
+            for j in range(kb):
+                if j:
+                    k1 = hist.hd[k0 + j, 1] = x @ m_x + wb[kb + j - 1]
+                x2 = x + half * k1
+                k2 = x2 @ m_x + wb[j]
+                x3 = x + half * k2
+                k3 = x3 @ m_x + wb[j]
+                x4 = x + dt * k3
+                k4 = x4 @ m_x + wb[kb + j]
+                x = hist.hd[k0 + j + 1, 0] = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            wb_next = wb[-1]
+        hist.complete = steps - 1
+        hist.hd[steps, 1] = x @ m_x + wb_next
+        rec.u[:] = law.with_state(hist.hd[:, 0], w_grid)
 
     def undelayed(self, hist: _History, net: _Network, rec: _Record, steps: int, dt: float) -> None:
         """A law that reads no delayed signal (the plain LQR baseline, G = 0): x' = x M + c with c

@@ -95,6 +95,26 @@ def test_per_link_path_equals_shared_path_for_equal_delays():
     np.testing.assert_allclose(traj.z, shared.z, atol=1e-12)
 
 
+@pytest.mark.parametrize("tau", [0.1437, lambda t: 0.1237 + 0.03 * math.cos(5 * t)], ids=["fixed", "varying"])
+def test_the_batched_shared_delay_path_equals_the_step_by_step_per_link_path(tau):
+    """A shared delay of at least a step takes the batched path, per-link delays the step-by-step
+    one: the same delays on every link and an own delayed term (F1) must give the same run, for a
+    delay off the grid, fixed or varying (the batch then reads its first point's derivative)."""
+    spec, d, _ = thesis_loop(0.14, 0.01)
+    lap = spec.laplacian
+    schedule = tau if callable(tau) else (lambda t: tau)
+    low, high = (0.0937, 0.1537) if callable(tau) else (tau, tau)
+    links = tuple((i, j) for i in range(5) for j in range(5) if lap[i, j] < 0)
+    per_link = DelayInput(low, high, links=links, per_link=lambda t: np.full(len(links), schedule(t)),
+                          own=lambda t: np.full(5, schedule(t)))
+    law = LinearDelayLaw(F0=d.K, F1=0.3 * d.K, G=d.Phi @ d.K)
+    x0 = np.random.default_rng(3).uniform(-5, 5, (5, 4))
+    batched = simulate(spec.A, spec.B, law, lap, x0, 2.0, 1e-3, DelayInput(low, high, shared=schedule))
+    stepwise = simulate(spec.A, spec.B, law, lap, x0, 2.0, 1e-3, per_link)
+    for key in ("x", "u", "z"):
+        np.testing.assert_allclose(getattr(batched, key), getattr(stepwise, key), rtol=0, atol=1e-12, err_msg=key)
+
+
 def test_time_varying_delay_uses_the_schedule():
     tau = lambda t: 0.1 + 0.05 * np.cos(t)  # noqa: E731  (Fig. 3.14)
     spec, d, _ = thesis_loop(0.14, 0.01)
