@@ -65,24 +65,13 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    import time
+    import contextlib
 
-    from agents import simulate
+    from agents.figure_worker import FigureWorker
 
-    scenario = apply_overrides(load(args.config), {"loss": args.loss, "jitter": jitter_override(args.jitter)})
-    apply_overrides(scenario, {"duration": args.duration, "tau": args.tau})  # validates them
-    outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
-    progress = Progress(quiet=args.quiet)
-    from agents import rerun_view
-
-    mode = rerun_view.parse_mode(args.rerun)
-    result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
-                           args.duration, args.sweep_delay, not args.no_figures, progress, args.every_step)
-    if mode.kind != "off" and args.sweep_delay is None:
-        from agents.replay import replay_to_rerun
-
-        replay_to_rerun(outdir, mode, outdir / "run.rrd")
-    progress.clear()
+    with contextlib.ExitStack() as stack:  # the figure process first: its matplotlib import overlaps all the rest
+        worker = None if args.no_figures else stack.enter_context(FigureWorker())
+        result, outdir = _simulate(args, worker)
     if not args.quiet and args.sweep_delay is None:
         rows = [("converged", result["converged"]), ("settling time [s]", _fmt(result["settling_time"], 3)),
                 ("cost J", _fmt(result["cost"], 2)), ("max |u|", _fmt(result["max_abs_u"], 3)),
@@ -96,6 +85,27 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"wrote {outdir}")
     return 0
+
+
+def _simulate(args: argparse.Namespace, worker) -> tuple[dict, Path]:
+    """``zennet simulate``'s work, its figures drawn by ``worker`` (None: --no-figures)."""
+    import time
+
+    from agents import rerun_view, simulate
+
+    scenario = apply_overrides(load(args.config), {"loss": args.loss, "jitter": jitter_override(args.jitter)})
+    apply_overrides(scenario, {"duration": args.duration, "tau": args.tau})  # validates them
+    outdir = Path(args.output or f"runs/{scenario.name}-sim-{time.strftime('%Y%m%d-%H%M%S')}")
+    progress = Progress(quiet=args.quiet)
+    mode = rerun_view.parse_mode(args.rerun)
+    result = simulate.main(scenario, outdir, Path(args.design) if args.design else None, args.tau,
+                           args.duration, args.sweep_delay, worker, progress, args.every_step)
+    if mode.kind != "off" and args.sweep_delay is None:
+        from agents.replay import replay_to_rerun
+
+        replay_to_rerun(outdir, mode, outdir / "run.rrd")
+    progress.clear()
+    return result, outdir
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

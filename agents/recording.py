@@ -109,13 +109,16 @@ class McapFile:
     topics. Schemas and channels are registered up front, chunks are small (a killed writer loses
     at most the last one); use as a context manager so the file is always finished. With
     ``hold_bytes`` messages are written in batches of about that many bytes, so a killed writer
-    loses the open chunk and the batch: ``chunk_size + hold_bytes`` at most."""
+    loses the open chunk and the batch: ``chunk_size + hold_bytes`` at most. ``finite``: the
+    writer's caller has checked that every float of every message is finite (see
+    :func:`zennet.jsonbytes.dumps`)."""
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
                  topics: dict[str, str], scenario: str = "", design: dict | None = None,
                  versions: dict | None = None, clock: str = "simulation time, seconds from t = 0",
-                 chunk_size: int = CHUNK_SIZE, hold_bytes: int = 0) -> None:
+                 chunk_size: int = CHUNK_SIZE, hold_bytes: int = 0, finite: bool = False) -> None:
         self.path = Path(path)
+        self._finite = finite
         self._held: list[tuple] = []  # messages not yet handed to the writer (``hold_bytes``)
         self._hold_bytes, self._batch = hold_bytes, 1
         self._stream = open(self.path, "wb")
@@ -160,7 +163,7 @@ class McapFile:
         held, self._held = self._held, []
         size = 0
         for channel, ns, pub, sequence, doc in held:
-            data = jsonbytes.dumps(doc() if callable(doc) else doc)
+            data = jsonbytes.dumps(doc() if callable(doc) else doc, finite=self._finite)
             size += len(data)
             self._writer.add_message(channel, log_time=ns, publish_time=pub, sequence=sequence, data=data)
         if self._hold_bytes and held:
@@ -193,11 +196,12 @@ class McapRecorder(McapFile):
 
     def __init__(self, path: str | Path, kind: str, run_id: str, agents: Iterable[int],
                  scenario: str = "", design: dict | None = None, versions: dict | None = None,
-                 clock: str = "simulation time, seconds from t = 0", hold_bytes: int = 0) -> None:
+                 clock: str = "simulation time, seconds from t = 0", hold_bytes: int = 0,
+                 finite: bool = False) -> None:
         agents = list(agents)
         super().__init__(path, kind, run_id, agents, {tick_topic(i): "zennet.AgentTick" for i in agents},
                          scenario, design, versions, clock, chunk_size=CHUNK_SIZE - hold_bytes,
-                         hold_bytes=hold_bytes)
+                         hold_bytes=hold_bytes, finite=finite)
 
     def tick(self, agent: int, tick: int, t: float, x, u, z, used: list[dict],
              timing: dict | None = None) -> None:

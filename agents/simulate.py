@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -113,8 +112,9 @@ def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory
     n_agents = lap.shape[0]
     neigh = {i: graphs.neighbours(lap, i) for i in range(n_agents)}
     link_index = {link: e for e, link in enumerate(traj.links)}
+    finite = all(np.isfinite(a).all() for a in (traj.t, traj.x, traj.u, traj.z, traj.tau))  # a diverged run is not
     with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source,
-                      design.document) as rec:
+                      design.document, finite=finite) as rec:
         for tick, k in enumerate(record_grid(traj, None if every_step else scenario.run.rate_hz)):
             t = float(traj.t[k])
             for i in range(n_agents):
@@ -192,17 +192,18 @@ def _reference_run(scenario: Scenario, design: DesignedLaw, outdir: Path, tau: f
 
 
 def main(scenario: Scenario, outdir: Path, design_file: Path | None, tau: float | None,
-         duration: float | None, sweep_spec: str | None, figures: bool, say, every_step: bool = False) -> dict:
+         duration: float | None, sweep_spec: str | None, worker: FigureWorker | None, say,
+         every_step: bool = False) -> dict:
+    """The reference run (or with ``sweep_spec`` the delay sweep) into ``outdir``; ``worker``, started
+    by the caller as early as it can, draws the figures (None: no figures)."""
     outdir.mkdir(parents=True, exist_ok=True)
     scenario.copy_data_files(outdir)
     if sweep_spec is not None:
-        return _delay_sweep(scenario, outdir, design_file, sweep_spec, figures, say)
-    with contextlib.ExitStack() as stack:
-        worker = stack.enter_context(FigureWorker()) if figures else None
-        design = _design(scenario, outdir, design_file, say)
-        summary = _reference_run(scenario, design, outdir, tau, duration, every_step, worker)
-        if worker is not None:
-            worker.wait()
+        return _delay_sweep(scenario, outdir, design_file, sweep_spec, worker, say)
+    design = _design(scenario, outdir, design_file, say)
+    summary = _reference_run(scenario, design, outdir, tau, duration, every_step, worker)
+    if worker is not None:
+        worker.wait()
     return summary
 
 
@@ -213,18 +214,17 @@ def _design(scenario: Scenario, outdir: Path, design_file: Path | None, say) -> 
     return design
 
 
-def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, sweep_spec: str, figures: bool,
-                 say) -> dict:
+def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, sweep_spec: str,
+                 worker: FigureWorker | None, say) -> dict:
     """``--sweep-delay``: Fig. 3.22's curve, sweep.json and sweep.png."""
     design = _design(scenario, outdir, design_file, say)
     taus = parse_sweep(sweep_spec)
     say(f"sweeping {len(taus)} delays ({scenario.run.duration:g} s each)")
     curve = sweep(scenario, design, taus, say)
     (outdir / "sweep.json").write_text(json.dumps(curve, indent=2) + "\n")
-    if figures:
-        from agents import figures as fig
-
-        fig.sweep_plot(curve, outdir / "sweep.png")
+    if worker is not None:
+        worker.draw("sweep_plot", curve, outdir / "sweep.png")
+        worker.wait()
     say(f"crossover (relative information stops paying off): {curve['crossover_tau']} s; "
         f"exact margin {design.exact_margin:.4f} s")
     return curve

@@ -29,13 +29,15 @@ import math
 import orjson
 
 
-def dumps(doc, allow_nan: bool = True) -> bytes:
-    """``json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()``, through orjson."""
+def dumps(doc, allow_nan: bool = True, finite: bool = False) -> bytes:
+    """``json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()``, through orjson.
+    ``finite``: the caller knows that every float in ``doc`` is finite, so a null in the output
+    is a None and the search for a NaN is skipped."""
     try:
         out = orjson.dumps(doc)
     except TypeError:
         out = None  # something orjson does not take: the standard library decides
-    if out is None or (b"null" in out and _non_finite(doc)):
+    if out is None or (not finite and b"null" in out and _non_finite(doc)):
         return json.dumps(doc, separators=(",", ":"), allow_nan=allow_nan).encode()
     return out
 

@@ -21,6 +21,29 @@ def test_the_figures_drawn_in_the_child_are_written(tmp_path):
     assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in paths)
 
 
+def test_handing_over_a_large_trajectory_does_not_wait_for_the_child(tmp_path):
+    """The parent goes on while the child is busy (here: stopped); the child then draws it all."""
+    import os
+    import signal
+    import threading
+
+    t = np.linspace(0.0, 10.0, 100_001)  # 10 MB of states: many pipe buffers' worth
+    x = np.repeat(np.exp(-t)[:, None, None], 3, axis=1) * np.arange(1.0, 5.0)
+    big = Trajectory(t=t, x=x, u=x[:, :, :2], z=x, tau=np.zeros_like(t))
+    with FigureWorker() as worker:
+        os.kill(worker._proc.pid, signal.SIGSTOP)
+        try:
+            handed = threading.Thread(target=worker.draw, args=("trajectory_figures", big, [0, 2], tmp_path, "big", None),
+                                      daemon=True)
+            handed.start()
+            handed.join(timeout=30)
+            assert not handed.is_alive(), "draw() waited for the stopped child"
+        finally:
+            os.kill(worker._proc.pid, signal.SIGCONT)
+        paths = worker.wait()
+    assert len(paths) == 4 and all(p.stat().st_size > 5000 for p in paths)
+
+
 def test_an_error_in_the_child_is_raised_in_the_parent_as_itself(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")

@@ -63,6 +63,20 @@ def test_the_default_record_is_the_live_tick_grid(short_run, tmp_path):
         assert rec.tick[i].tolist() == list(range(len(traj.t[::every])))
 
 
+def test_a_diverged_trajectory_keeps_its_nan_and_inf_in_the_mcap(short_run, tmp_path):
+    """The record skips the NaN search only when the whole trajectory is finite."""
+    scenario = load(CONFIG)
+    design = load_design(short_run / "design.json", scenario)
+    traj = sim.run(scenario, design, duration=0.5)
+    traj.x[100:, 2, 1] = np.inf
+    traj.u[200:, 3, 0] = np.nan
+    sim.record(tmp_path / "t.mcap", scenario, design, traj, "r", every_step=True)
+    rec = read_run(tmp_path / "t.mcap")
+    np.testing.assert_array_equal(rec.x[2], traj.x[:, 2])  # inf read back as inf, not None
+    np.testing.assert_array_equal(rec.u[3], traj.u[:, 3])  # NaN as NaN (assert_array_equal: NaN == NaN)
+    assert all(s["seq"] is None for s in rec.used[0][0])
+
+
 def test_design_file_and_on_the_fly_design_agree(short_run):
     scenario = load(CONFIG)
     from_file = load_design(short_run / "design.json", scenario).law()

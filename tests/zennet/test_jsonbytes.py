@@ -52,6 +52,11 @@ def test_nonfinite_floats_are_kept_not_written_as_null():
     assert jsonbytes.dumps({"t": 0.25, "y": [1.0, -2.0]}) == b'{"t":0.25,"y":[1.0,-2.0]}'  # the fast path
 
 
+def test_finite_skips_only_the_search_for_nan():
+    doc = {"t": 0.25, "seq": None, "used": [{"sender": 1, "seq": None, "age": 0.14}], "x": [1.0, -2.5e-300]}
+    assert jsonbytes.dumps(doc, finite=True) == jsonbytes.dumps(doc) == json.dumps(doc, separators=(",", ":")).encode()
+
+
 def _wide_ints_as_floats(v):
     """The one difference, documented: an integer beyond 64 bits may be read as the nearest float
     (applied to both sides: a document orjson rejects is read by the standard library, exactly)."""
