@@ -144,11 +144,20 @@ def open_stream(mode: RerunMode, path: Path, run_id: str, layout: ViewLayout | N
     return rec, url
 
 
+def app_id(run_id: str) -> str:
+    """The run's own Rerun application: the viewer keeps one blueprint per application, and a
+    run's view titles name its delay and margins, so two runs opened together keep their own.
+    (Rerun takes letters, digits, ``_`` and ``-`` in an application id.)"""
+    import re
+
+    return f"{APP_ID}-{re.sub(r'[^A-Za-z0-9_-]', '_', run_id)}"
+
+
 def _recording(run_id: str):
     """A RecordingStream of the run with one timeline, sim_time, for live and replayed data alike."""
     import rerun as rr
 
-    rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+    rec = rr.RecordingStream(app_id(run_id), recording_id=run_id)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
     return rec

@@ -183,6 +183,11 @@ def test_sigkilled_agent_is_marked_stale_and_its_losses_reported(tmp_path, ring_
     checks = report["checks"]
     assert checks["control_law"] and checks["plant"] and checks["causality"] and checks["integrity"]
     assert not checks["complete"] and not report["verified"]
+    # an incomplete run cannot be compared with its model: not judged (null), never failed
+    assert checks["fidelity"] is None and checks["sampled_data"] is None
+    from agents.cli import verdict_text
+
+    assert verdict_text(report) == "False (failed: complete; not judged: fidelity, sampled_data)"
     events = [(e["agent"], e["kind"]) for e in report["wire"]["events"]]
     assert (2, "lost") in events
     report_line(f"kill -9 of agent 2 at ~3 s of 8: {loss['ticks_logged']}/{expected} ticks recovered from its "

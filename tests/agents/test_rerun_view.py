@@ -7,6 +7,11 @@ from agents import rerun_view as rv
 from agents.recording import RunRecord
 
 
+def test_each_run_is_its_own_rerun_application():
+    assert rv.app_id("ch3_ring5-20261217-120000") == "zennet-ch3_ring5-20261217-120000"
+    assert rv.app_id("sweep tau=0.14") == "zennet-sweep_tau_0_14"  # what Rerun takes, unchanged by it
+
+
 def test_modes():
     assert rv.parse_mode("save") == rv.RerunMode("save")
     assert rv.parse_mode("off").kind == "off"
@@ -153,6 +158,8 @@ def test_a_finished_live_file_passes_rerun_verify_and_holds_the_verdict(tmp_path
         str(path)).stream() if c.entity_path == "/design"]
     text = " ".join(str(v) for d in texts for v in d.get("TextDocument:text", []))
     assert "verification" in text and "not judged" in text and "**verified**" in text
+    reader = __import__("rerun.chunk", fromlist=["RrdReader"]).RrdReader(str(path))
+    assert {e.application_id for e in reader.recordings() + reader.blueprints()} == {"zennet-r"}  # the run's own
 
 
 def test_the_viewer_returns_freed_pages_unless_the_user_says_otherwise(monkeypatch):
