@@ -389,8 +389,7 @@ def last_tick(rundir: Path, agent: int) -> dict | None:
     """The last tick an agent's processes recorded (a complete chunk's), from its newest segment
     file that holds one; None without any. What a restarted agent resumes from: only the chunks'
     records are walked (not decompressed) and only the last ones opened, where :func:`read_agent`
-    decodes every tick of every segment (measured on one 60 000-tick file cut by a kill: 0.19 s
-    against 4.7 s)."""
+    decodes every tick of every segment."""
     for path in reversed(segment_paths(rundir, agent, "mcap")):
         doc = _last_tick_in(path, tick_topic(agent))
         if doc is not None:

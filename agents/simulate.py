@@ -225,6 +225,6 @@ def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, swe
     if worker is not None:
         worker.draw("sweep_plot", curve, outdir / "sweep.png")
         worker.wait()
-    say(f"crossover (relative information stops paying off): {curve['crossover_tau']} s; "
-        f"exact margin {design.exact_margin:.4f} s")
+    crossover = "none in the range" if curve["crossover_tau"] is None else f"{curve['crossover_tau']:.4g} s"
+    say(f"crossover (relative information stops paying off): {crossover}; exact margin {design.exact_margin:.4f} s")
     return curve

@@ -199,6 +199,15 @@ def _num(x) -> str:
     return "-" if x is None else f"{x:+.4f}"
 
 
+def _seconds(x) -> str:
+    return "-" if x is None else f"{float(x):.4g}"
+
+
+def _interval(iv) -> str:
+    """(lo, hi) of the stable delays, 4 significant digits ("-" without one)."""
+    return "-" if not iv else f"({_seconds(iv[0])}, {_seconds(iv[1])})"
+
+
 def _edge(spec: SweepSpec, design: Path, lo: float, hi: float, stable_below: bool, duration: float, say,
           rows: list, save) -> tuple[float, float]:
     """Bisection on live runs between lo and hi (the side of the stable delays given) to ``tol``:
@@ -272,7 +281,7 @@ def sweep(spec: SweepSpec, say) -> dict:
     scenario, design, design_path = _design(spec, say)
     th = theory(scenario, design)
     say(f"theory at {th['rate_hz']:g} Hz ({th['interpolation']}): sampled-data margin {th['sampled_data_margin']:.4f} s, "
-        f"exact (continuous) margin {_num(th['exact_margin'])} s, stable interval {th['stable_tau_interval']}")
+        f"exact (continuous) margin {_seconds(th['exact_margin'])} s, stable delays {_interval(th['stable_tau_interval'])} s")
     rows: list[dict] = []
     doc = {"config": str(spec.config), "scenario": scenario.name, "axis": spec.axis, "rate_hz": th["rate_hz"],
            "duration_s": spec.duration or scenario.run.duration, "jobs": spec.jobs, "points": rows,

@@ -242,7 +242,29 @@ def characteristic_roots(a0: np.ndarray, a1: np.ndarray, tau: float, count: int 
 
 
 def spectral_abscissa(a0: np.ndarray, a1: np.ndarray, tau: float) -> float:
-    """max Re s over the roots of det(s I - A0 - A1 e^{-s tau}) = 0; -(decay rate)."""
+    """The spectral abscissa of x' = A0 x + A1 x(t - tau): max Re s over the roots of
+    det(s I - A0 - A1 e^{-s tau}) = 0, the negative of the decay rate.
+
+    Parameters
+    ----------
+    a0, a1 : array_like, (n, n)
+        The undelayed and delayed system matrices.
+    tau : float
+        A fixed delay (s), >= 0.
+
+    Returns
+    -------
+    float
+        Negative where the system is exponentially stable at ``tau``, 0 at a margin.
+
+    Examples
+    --------
+    >>> A0, A1 = [[-2, 0], [0, -0.9]], [[-1, 0], [-1, -1]]
+    >>> spectral_abscissa(A0, A1, 0.0)  # the eigenvalues of A0 + A1
+    -1.9
+    >>> abs(spectral_abscissa(A0, A1, delay_margin(A0, A1).tau)) < 1e-9
+    True
+    """
     return float(characteristic_roots(a0, a1, tau, count=1)[0].real)
 
 

@@ -198,6 +198,19 @@ def delay_bound(A0, A1, method: str = "discretized", *, n_parts: int = 1, tol: f
     (Proposition 6, every delay 0 <= tau(t) <= tau_m). Bisection to ``tol`` (s) below the exact
     delay margin; an LMI that certifies the margin itself raises :class:`SoundnessError`.
 
+    Parameters
+    ----------
+    A0, A1 : array_like, (n, n)
+        The undelayed and delayed system matrices.
+    method : {"implicit", "discretized", "descriptor"}
+        The certificate: Proposition 4, 5 or 6.
+    n_parts : int
+        Partitions of the delay interval for ``"discretized"`` (more: a tighter bound, a larger LMI).
+    tol : float
+        The bisection's tolerance in seconds, in (0, 1).
+    on_step : callable, optional
+        Called with every bisection :class:`Step` (its delay, verdict and solve time).
+
     Returns
     -------
     DelayBound
@@ -257,6 +270,28 @@ def network_delay_bounds(design, methods: tuple[str, ...] = DELAY_METHODS, *, n_
     margin is always computed when a bound is asked for, since it ends every bisection.
     ``certificate`` is ``modal`` (one LMI per mode), ``vertices`` (one LMI for every mode between
     lambda_2 and lambda_max) or ``network`` (the thesis's Nn x Nn form).
+
+    Parameters
+    ----------
+    design : DistributedLqrDesign or DelayLqrDesign
+        The design whose closed loop is analysed.
+    methods : tuple of str
+        The bounds (and ``exact``) to compute; all of them by default.
+    n_parts : tuple of int
+        The partitions of each ``discretized`` bound.
+    tol : float
+        The bisection's tolerance in seconds.
+    certificate : {"modal", "vertices", "network"}
+        How the network's LMI is posed.
+    progress : callable, optional
+        Called with one line of text per bound and per bisection step.
+
+    Returns
+    -------
+    NetworkDelayBounds
+        ``exact`` (the :class:`ExactMargin` over the modes, None without ``exact`` in
+        ``methods``), ``bounds`` (a :class:`DelayBound` per key) and ``to_dict()``, the
+        design.json keys.
 
     Examples
     --------

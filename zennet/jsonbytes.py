@@ -1,10 +1,10 @@
 """Compact JSON to and from bytes, fast on the hot paths, with the standard library's meaning.
 
 Every message of a run is JSON: the output samples on the wire (:mod:`zennet.codec`), every tick
-in the MCAP files, the live view's telemetry. With the standard library, encoding one agent's
-tick record (about 40 floats) took 92 us on a 2-core CI machine, where ``float.__repr__`` alone
-costs 1.9 us; orjson takes 5.4 us for the same bytes. So orjson does the work, and the standard
-library is the fallback wherever the two would differ:
+in the MCAP files, the live view's telemetry. The standard library spends most of a tick
+record's encoding (about 40 floats) in ``float.__repr__``; orjson writes the same bytes more than
+ten times faster. So orjson does the work, and the standard library is the fallback wherever the
+two would differ:
 
 - :func:`dumps` gives what ``json.dumps(doc, separators=(",", ":"))`` gives, up to the spelling of
   floats (both write the shortest text that reads back to the same double: ``1e-05`` / ``1e-5``)

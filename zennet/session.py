@@ -70,8 +70,8 @@ def zenoh_config(net: NetworkConfig) -> zenoh.Config:
 
 
 #: Zenoh's runtimes (rx, tx, acc, net, app: five thread pools by default) handed over to one
-#: worker thread. On a 2-core machine it cut a bare agent's CPU per tick by about 16 %
-#: (``zennet bench emulation``'s floor row; docs/benchmarks.md). For processes that only publish,
+#: worker thread, which lowers a bare agent's CPU per tick (``zennet bench emulation``'s floor
+#: row; docs/benchmarks.md). For processes that only publish,
 #: subscribe and ask short queries (the agents): a launcher serving files from a queryable while
 #: it asks for others' stops getting replies on one thread.
 ONE_RUNTIME_THREAD = ("(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), "

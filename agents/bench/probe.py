@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
 def _drain(done, lock, timeout: float = DRAIN_S) -> None:
     """After the last tick: wait (at most ``timeout``) until ``done()``, every neighbour's last
     sample received. A neighbour a few ticks behind (a loaded machine) still has samples in
-    flight; leaving at once lost 6 of 601 in a local test run on a 2-core machine."""
+    flight, and leaving at once would count them as lost."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         with lock:

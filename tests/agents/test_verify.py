@@ -1,8 +1,8 @@
 """When verification may excuse a used sample that no log holds: only one sent as its process was killed.
 
-The case comes from a CI run: agent 2 (200 Hz) was SIGKILLed right after publishing seq 511; agent 1
-got it, the recorder and agent 3 did not, and agent 2's own file lost its last chunk (ticks up to
-475 on record). Agent 1 then held seq 511 for the rest of the run.
+The case: agent 2 (200 Hz) is SIGKILLed right after publishing seq 511; agent 1
+gets it, the recorder and agent 3 do not, and agent 2's own file loses its last chunk (ticks up to
+475 on record). Agent 1 then holds seq 511 for the rest of the run.
 """
 
 import numpy as np
