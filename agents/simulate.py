@@ -112,7 +112,8 @@ def record(path: Path, scenario: Scenario, design: DesignedLaw, traj: Trajectory
     n_agents = lap.shape[0]
     neigh = {i: graphs.neighbours(lap, i) for i in range(n_agents)}
     link_index = {link: e for e, link in enumerate(traj.links)}
-    finite = all(np.isfinite(a).all() for a in (traj.t, traj.x, traj.u, traj.z, traj.tau))  # a diverged run is not
+    # a diverged run (NaN, inf) is written with the standard library's encoder, which keeps them
+    finite = all(np.isfinite(a).all() for a in (traj.t, traj.x, traj.u, traj.z, traj.tau))
     with McapRecorder(path, "simulated", run_id, range(n_agents), scenario.source,
                       design.document, finite=finite) as rec:
         for tick, k in enumerate(record_grid(traj, None if every_step else scenario.run.rate_hz)):

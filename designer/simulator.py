@@ -156,8 +156,8 @@ class _Network:
     def block(self, dt: float) -> int:
         """How many steps can be taken from one batch of delayed terms: with a shared delay of at
         least a step, every delayed time of the next floor(tau_min / dt) steps is already stored
-        (0: the delay is per link, or shorter than a step)."""
-        if self.delay.shared is None or self.delay.tau_min < dt:
+        (0: the delay is per link or shorter than a step, or the Laplacian is sparse)."""
+        if self.delay.shared is None or self.delay.tau_min < dt or not isinstance(self.lap, np.ndarray):
             return 0
         return int(np.floor(self.delay.tau_min / dt * (1.0 - 1e-9)))
 
@@ -213,8 +213,9 @@ def simulate_law(a: np.ndarray, b: np.ndarray, law: LinearDelayLaw, laplacian: n
     net = _Network(hist, laplacian, delay, law.uses_own)
     rec = _Record(steps, n_agents, b.shape[1], n, delay.shared is not None, len(net.links))
     step = _Rk4(a, b, law, law.offsets if law.offsets is not None else np.zeros((n_agents, b.shape[1])))
-    if (law.uses_own or np.any(law.G)) and net.block(dt) > 0 and not hasattr(net.lap, "tocsr"):
-        step.blocks(hist, net, rec, steps, dt, net.block(dt))
+    block = net.block(dt)
+    if (law.uses_own or np.any(law.G)) and block > 0:
+        step.blocks(hist, net, rec, steps, dt, block)
     elif law.uses_own or np.any(law.G):
         step.delayed(hist, net, rec, steps, dt, delay.tau_max > 0.0)
     else:
