@@ -14,6 +14,7 @@ from agents.designs import DesignedLaw, load_design, run_design, write_design
 from agents.methods import family
 from agents.recording import McapRecorder
 from agents.scenario import Scenario, ScenarioError
+from agents.view_layout import sig
 from designer import graphs, metrics
 from designer.simulator import DelayInput, Trajectory, simulate_law
 from zennet import delay_models
@@ -226,6 +227,6 @@ def _delay_sweep(scenario: Scenario, outdir: Path, design_file: Path | None, swe
     if worker is not None:
         worker.draw("sweep_plot", curve, outdir / "sweep.png")
         worker.wait()
-    crossover = "none in the range" if curve["crossover_tau"] is None else f"{curve['crossover_tau']:.4g} s"
+    crossover = "none in the range" if curve["crossover_tau"] is None else f"{sig(curve['crossover_tau'])} s"
     say(f"crossover (relative information stops paying off): {crossover}; exact margin {design.exact_margin:.4f} s")
     return curve

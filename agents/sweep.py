@@ -31,6 +31,7 @@ import numpy as np
 from agents.designs import DesignedLaw, load_design, run_design, write_design
 from agents.files import write_json
 from agents.scenario import Scenario, ScenarioError, apply_overrides, load
+from agents.view_layout import sig
 
 AXES = ("tau", "loss", "jitter")
 #: the length of each live run of --find-margin (see the module docstring)
@@ -199,13 +200,9 @@ def _num(x) -> str:
     return "-" if x is None else f"{x:+.4f}"
 
 
-def _seconds(x) -> str:
-    return "-" if x is None else f"{float(x):.4g}"
-
-
 def _interval(iv) -> str:
     """(lo, hi) of the stable delays, 4 significant digits ("-" without one)."""
-    return "-" if not iv else f"({_seconds(iv[0])}, {_seconds(iv[1])})"
+    return "-" if not iv else f"({sig(iv[0])}, {sig(iv[1])})"
 
 
 def _edge(spec: SweepSpec, design: Path, lo: float, hi: float, stable_below: bool, duration: float, say,
@@ -281,7 +278,7 @@ def sweep(spec: SweepSpec, say) -> dict:
     scenario, design, design_path = _design(spec, say)
     th = theory(scenario, design)
     say(f"theory at {th['rate_hz']:g} Hz ({th['interpolation']}): sampled-data margin {th['sampled_data_margin']:.4f} s, "
-        f"exact (continuous) margin {_seconds(th['exact_margin'])} s, stable delays {_interval(th['stable_tau_interval'])} s")
+        f"exact (continuous) margin {sig(th['exact_margin'])} s, stable delays {_interval(th['stable_tau_interval'])} s")
     rows: list[dict] = []
     doc = {"config": str(spec.config), "scenario": scenario.name, "axis": spec.axis, "rate_hz": th["rate_hz"],
            "duration_s": spec.duration or scenario.run.duration, "jobs": spec.jobs, "points": rows,
